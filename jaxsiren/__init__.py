@@ -1,0 +1,73 @@
+"""jaxsiren: differentiable gravitational-wave standard-siren forecasts in JAX.
+
+The library never switches on float64 itself; entry points that need it (SNR, Fisher
+inversions, catalogs) raise with the one line to add:
+``jax.config.update("jax_enable_x64", True)``.
+"""
+
+from jaxsiren import constants
+from jaxsiren import network as network_module
+from jaxsiren.cosmology import (
+    Cosmology,
+    FlatLambdaCDM,
+    FlatW0WaCDM,
+    age,
+    comoving_distance,
+    cosmic_time,
+    differential_comoving_volume,
+    hubble_parameter,
+    lookback_time,
+    luminosity_distance,
+    redshift_at_time,
+)
+from jaxsiren.detectors import (
+    Detector,
+    antenna_pattern,
+    cosmic_explorer,
+    detector_tensor,
+    et_triangle,
+    position,
+)
+from jaxsiren.network import Network, network, snr, whitened_strain
+from jaxsiren.psd import NoiseCurve, load_noise_curve, noise_curve
+from jaxsiren.waveform import PARAMETER_NAMES, SourceParams, f_lso, pn_phase, strain, time_to_merger
+
+PARAMETER_FIELDS = ("mc", "eta", "dl", "theta", "phi", "psi", "v", "tc", "phic")
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PARAMETER_FIELDS",
+    "PARAMETER_NAMES",
+    "Cosmology",
+    "Detector",
+    "FlatLambdaCDM",
+    "FlatW0WaCDM",
+    "Network",
+    "NoiseCurve",
+    "SourceParams",
+    "age",
+    "antenna_pattern",
+    "comoving_distance",
+    "constants",
+    "cosmic_explorer",
+    "cosmic_time",
+    "detector_tensor",
+    "differential_comoving_volume",
+    "et_triangle",
+    "f_lso",
+    "hubble_parameter",
+    "load_noise_curve",
+    "lookback_time",
+    "luminosity_distance",
+    "network",
+    "network_module",
+    "noise_curve",
+    "pn_phase",
+    "position",
+    "redshift_at_time",
+    "snr",
+    "strain",
+    "time_to_merger",
+    "whitened_strain",
+]

@@ -1,0 +1,199 @@
+r"""A network of interferometers, its frequency grid, whitened strains, SNR (paper Eqs. 13-16).
+
+Inner product $(a|b)_I = 4\,\Re\int_{f_{lo}}^{f_{hi}} a^* b / S_{n,I}\, df$ from
+$f_{lo} = \max(f_{lower}, f_{min,I})$ to $f_{hi} = \min(2 f_{LSO}, f_{max,I})$, with
+$f_{lower} = 1$ Hz and $2 f_{LSO} = 1/(6^{3/2}\pi M)$ (M redshifted total mass).
+
+Quadrature (chosen by the convergence study ``benchmarks/bench_snr_convergence.py``):
+
+* ``rule="product"`` (default): one grid of nodes uniform in ln f per detector, shared by
+  all events, with weights that integrate the tabulated 1/S_n exactly against linear
+  interpolation of the smooth rest of the integrand, and an exact partial cell at each
+  event's f_upper (`jaxsiren.psd.ProductGrid`). The ET-D curve has spikes one table cell
+  wide, which this resolves at any node count.
+* ``rule="simpson"``: nodes mapped onto each event's own band, composite Simpson in ln f;
+  converges slowly on spiky curves, kept for comparison.
+
+Everything is expressed through the *whitened* strain $\hat h_k = h(f_k)\sqrt{4 w_k / S_n(f_k)}$
+($w_k$ the quadrature weights in Hz): then $\rho_I^2 = \sum_k |\hat h_k|^2$ and Fisher matrices
+are $\Re \sum_k \partial\hat h_k^* \partial\hat h_k$, every number staying O(SNR).
+"""
+
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from jaxsiren._checks import is_concrete, require_x64
+from jaxsiren.detectors import Detector, cosmic_explorer, et_triangle
+from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights
+from jaxsiren.waveform import SourceParams, f_lso, strain
+
+RULES = ("product", "simpson")
+
+# Nodes per detector: see the convergence table in benchmarks/README.md (SNR error for
+# BNS at z = 0.01..10, Earth rotation on, against a 10^5-node reference).
+DEFAULT_N_FREQ = 201
+DEFAULT_CHUNK = 256
+# Top of the product grid [Hz]: covers 2 f_LSO of every detector-frame total mass above
+# 1.07 Msun; lighter systems are integrated up to this frequency only.
+DEFAULT_F_GRID_MAX = 4096.0
+
+
+class Network(eqx.Module):
+    """Interferometers observed together, with the frequency grid of their inner products."""
+
+    detectors: tuple[Detector, ...]
+    grids: tuple[ProductGrid | None, ...]
+    """Per detector, the shared product-integration grid (None for rule="simpson")."""
+    name: str = eqx.field(static=True)
+    f_lower: float = eqx.field(static=True)
+    """Lower cut-off of the inner products [Hz] (the paper's f_lower)."""
+    n_freq: int = eqx.field(static=True)
+    """Quadrature nodes per detector (and event)."""
+    rule: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        detectors: tuple[Detector, ...],
+        name: str = "custom",
+        *,
+        f_lower: float = 1.0,
+        n_freq: int = DEFAULT_N_FREQ,
+        rule: str = "product",
+        f_grid_max: float = DEFAULT_F_GRID_MAX,
+    ):
+        if not detectors:
+            raise ValueError("a network needs at least one detector")
+        if rule not in RULES:
+            raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
+        if n_freq < 3 or n_freq % 2 == 0:
+            raise ValueError(f"n_freq must be odd and >= 3, got {n_freq}")
+        if not f_lower > 0:
+            raise ValueError(f"f_lower [Hz] must be > 0, got {f_lower}")
+        self.detectors = tuple(detectors)
+        self.name, self.f_lower, self.n_freq, self.rule = name, float(f_lower), int(n_freq), rule
+        if rule == "product":
+            cache = {}
+            for d in self.detectors:  # co-located twins (ET) share one grid object
+                if id(d.noise) not in cache:
+                    u_lo, u_hi = math.log(f_lower), math.log(f_grid_max)
+                    cache[id(d.noise)] = product_grid(d.noise, u_lo, u_hi, n_freq)
+            self.grids = tuple(cache[id(d.noise)] for d in self.detectors)
+        else:
+            self.grids = (None,) * len(self.detectors)
+
+    @property
+    def n_det(self) -> int:
+        return len(self.detectors)
+
+
+NETWORKS = {
+    "ET": lambda: et_triangle(),
+    "ET+CE": lambda: et_triangle() + (cosmic_explorer("USA"), cosmic_explorer("AUS")),
+}
+
+
+def network(spec: str | tuple[Detector, ...], **grid) -> Network:
+    """A named network ("ET": 3 interferometers; "ET+CE": 5) or one made of given detectors.
+
+    `grid` sets f_lower, n_freq, rule and f_grid_max (see `Network`).
+    """
+    if isinstance(spec, str):
+        if spec not in NETWORKS:
+            raise ValueError(f"unknown network {spec!r}; named networks are {sorted(NETWORKS)}")
+        return Network(NETWORKS[spec](), spec, **grid)
+    dets = tuple(spec)
+    if not all(isinstance(d, Detector) for d in dets):
+        raise TypeError("a custom network is a tuple of jaxsiren.Detector")
+    return Network(dets, "+".join(d.name for d in dets), **grid)
+
+
+@functools.cache
+def _simpson_unit(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes in [0, 1] and weights of the composite Simpson rule (n odd)."""
+    s = np.linspace(0.0, 1.0, n)
+    w = np.full(n, 1.0 / (n - 1))
+    w[1:-1:2] *= 4.0 / 3.0
+    w[2:-1:2] *= 2.0 / 3.0
+    w[[0, -1]] *= 1.0 / 3.0
+    return s, w
+
+
+def detector_grid(net: Network, k: int, f_upper):
+    """Frequencies f [Hz] and whitening weights sqrt(4 w/S_n) [sqrt(Hz)·Hz^(1/2)] of detector k.
+
+    Then sum |h(f) * weight|^2 over the nodes is (h|h) up to f_upper.
+    """
+    det, grid = net.detectors[k], net.grids[k]
+    if grid is not None:
+        f = jnp.exp(jnp.asarray(grid.u_nodes))
+        omega = jnp.maximum(product_weights(grid, jnp.log(f_upper)), 0.0)
+        return f, 2.0 * f ** (7.0 / 6.0) * jnp.sqrt(omega)
+    lo = jnp.maximum(math.log(net.f_lower), det.noise.log_f[0])
+    width = jnp.maximum(jnp.minimum(jnp.log(f_upper), det.noise.log_f[-1]) - lo, 0.0)
+    s, w = _simpson_unit(net.n_freq)
+    f = jnp.exp(lo + width * s)
+    return f, 2.0 * jnp.sqrt(f * width * w) * inverse_asd(det.noise, f)
+
+
+def whitened_strain(ev: SourceParams, net: Network, earth_rotation: bool = True):
+    """Whitened strains of one event in every detector, complex (n_det, n_freq).
+
+    The grid follows the event's f_upper but is held fixed under differentiation (the
+    derivative of the cut-off is dropped, the usual Fisher convention).
+    """
+    f_up = jax.lax.stop_gradient(f_lso(ev))
+    rows = []
+    for k, det in enumerate(net.detectors):
+        f, weight = detector_grid(net, k, f_up)
+        rows.append(weight * strain(ev, det, f, earth_rotation))
+    return jnp.stack(rows)
+
+
+def _snr2_one(ev, net, earth_rotation):
+    hw = whitened_strain(ev, net, earth_rotation)
+    return jnp.sum(hw.real**2 + hw.imag**2, axis=-1)
+
+
+@eqx.filter_jit
+def _snr2_batch(ev, net, earth_rotation, chunk_size):
+    return jax.lax.map(lambda e: _snr2_one(e, net, earth_rotation), ev, batch_size=chunk_size)
+
+
+def as_batch(ev: SourceParams) -> tuple[SourceParams, tuple[int, ...]]:
+    """Broadcast all fields to one shape and flatten it: (event batch of shape (N,), shape)."""
+    leaves = [
+        jnp.asarray(getattr(ev, k), dtype=float)
+        for k in ("mc", "eta", "dl", "theta", "phi", "psi", "v", "tc", "phic")
+    ]
+    shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
+    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
+    return SourceParams(*flat), shape
+
+
+def snr(
+    ev: SourceParams,
+    net: Network,
+    *,
+    per_detector: bool = False,
+    earth_rotation: bool = True,
+    chunk_size: int = DEFAULT_CHUNK,
+) -> Float[Array, "*n"] | Float[Array, "*n n_det"]:
+    """Network SNR rho = sqrt(sum_I rho_I^2) of each event, or (…, n_det) per detector.
+
+    Fields of `ev` broadcast together; the batch runs in chunks of `chunk_size` events
+    (memory stays bounded for any batch size). Concrete inputs are validated.
+    """
+    require_x64("jaxsiren.snr")
+    if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
+        ev.validate()
+    flat, shape = as_batch(ev)
+    rho2 = _snr2_batch(flat, net, earth_rotation, int(chunk_size))
+    if per_detector:
+        return jnp.sqrt(rho2).reshape(*shape, net.n_det)
+    return jnp.sqrt(jnp.sum(rho2, axis=-1)).reshape(shape)

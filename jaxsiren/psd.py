@@ -1,0 +1,295 @@
+"""Tabulated detector noise curves: package data, loading, log-log interpolation.
+
+A `NoiseCurve` holds ln f and ln S_n on the tabulated grid. Outside the tabulated range
+the detector is blind: S_n = +inf, i.e. zero weight in every inner product (so CE
+contributes from 3 Hz although the paper's lower cut-off is 1 Hz). Provenance of the
+shipped curves: ``jaxsiren/data/psd/PROVENANCE.md``.
+"""
+
+import functools
+from importlib import resources
+from pathlib import Path
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+BUILTIN_CURVES = {
+    # name: (file, column kind); see data/psd/PROVENANCE.md
+    "ET-D": ("et_d_asd.txt", "asd"),
+    "CE2-40-CBO": ("ce2_40km_cbo_asd.txt", "asd"),
+}
+
+
+class NoiseCurve(eqx.Module):
+    """One-sided noise power spectral density S_n(f) [1/Hz] tabulated on a log grid."""
+
+    name: str = eqx.field(static=True)
+    # numpy (float64) on purpose: converted when a jitted function is called, so a curve
+    # built before float64 was switched on is not truncated to float32 for good.
+    log_f: np.ndarray
+    """ln of the tabulated frequencies [Hz], strictly increasing."""
+    log_psd: np.ndarray
+    """ln S_n at those frequencies."""
+
+    @property
+    def f_min(self) -> float:
+        """Lowest tabulated frequency [Hz]."""
+        return float(np.exp(self.log_f[0]))
+
+    @property
+    def f_max(self) -> float:
+        """Highest tabulated frequency [Hz]."""
+        return float(np.exp(self.log_f[-1]))
+
+
+def log_psd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
+    """ln S_n(f), linear in ln f between nodes, +inf outside the tabulated range."""
+    lf = jnp.log(jnp.asarray(f))
+    inside = (lf >= curve.log_f[0]) & (lf <= curve.log_f[-1])
+    return jnp.where(inside, jnp.interp(lf, curve.log_f, curve.log_psd), jnp.inf)
+
+
+def psd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
+    """S_n(f) [1/Hz] by log-log interpolation; +inf outside the tabulated range."""
+    return jnp.exp(log_psd(curve, f))
+
+
+def asd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
+    """sqrt(S_n(f)) [1/sqrt(Hz)]; +inf outside the tabulated range."""
+    return jnp.exp(0.5 * log_psd(curve, f))
+
+
+def inverse_asd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
+    """1/sqrt(S_n(f)) [sqrt(Hz)], exactly 0 outside the tabulated range (whitening weight)."""
+    return jnp.exp(-0.5 * log_psd(curve, f))
+
+
+def _parse_table(text: str, source: str) -> np.ndarray:
+    rows = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        body = line.split("#", 1)[0].strip()
+        if not body:
+            continue
+        parts = body.replace(",", " ").split()
+        if len(parts) != 2:
+            raise ValueError(f"{source}, line {lineno}: expected 2 columns (f, value), got {len(parts)}")
+        try:
+            rows.append((float(parts[0]), float(parts[1]), lineno))
+        except ValueError:
+            raise ValueError(f"{source}, line {lineno}: not a number: {body!r}") from None
+    if len(rows) < 2:
+        raise ValueError(f"{source}: a noise curve needs at least 2 rows, found {len(rows)}")
+    table = np.array(rows)
+    for col, what in ((0, "frequency"), (1, "noise")):
+        bad = ~(np.isfinite(table[:, col]) & (table[:, col] > 0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"{source}, line {int(table[i, 2])}: {what} must be finite and > 0, got {table[i, col]!r}"
+            )
+    step = np.diff(table[:, 0])
+    if (step <= 0).any():
+        i = int(np.argmax(step <= 0)) + 1
+        raise ValueError(
+            f"{source}, line {int(table[i, 2])}: frequencies must increase strictly "
+            f"({table[i, 0]!r} after {table[i - 1, 0]!r})"
+        )
+    return table[:, :2]
+
+
+def noise_curve_from_table(name: str, f_hz, values, kind: str = "asd") -> NoiseCurve:
+    """A `NoiseCurve` from arrays of frequency [Hz] and ASD [1/sqrt(Hz)] or PSD [1/Hz].
+
+    `kind` is "asd" (values are sqrt(S_n), squared here) or "psd".
+    """
+    if kind not in ("asd", "psd"):
+        raise ValueError(f"kind must be 'asd' or 'psd', got {kind!r}")
+    f_hz = np.asarray(f_hz, dtype=float)
+    values = np.asarray(values, dtype=float)
+    log_s = (2.0 if kind == "asd" else 1.0) * np.log(values)
+    return NoiseCurve(name=name, log_f=np.log(f_hz), log_psd=log_s)
+
+
+def load_noise_curve(path: str | Path, kind: str = "asd", name: str | None = None) -> NoiseCurve:
+    """Read a two-column text file `f[Hz] value` (whitespace or comma separated, # comments).
+
+    `kind` says whether the second column is the ASD or the PSD. Malformed files (wrong
+    number of columns, non-numeric, non-positive or non-increasing entries) raise
+    ValueError naming the file and the line.
+    """
+    path = Path(path)
+    table = _parse_table(path.read_text(), str(path))
+    return noise_curve_from_table(name or path.stem, table[:, 0], table[:, 1], kind)
+
+
+@functools.cache
+def noise_curve(name: str) -> NoiseCurve:
+    """A shipped noise curve by name: "ET-D" or "CE2-40-CBO" (read once, then cached)."""
+    if name not in BUILTIN_CURVES:
+        raise ValueError(f"unknown noise curve {name!r}; built-in curves are {sorted(BUILTIN_CURVES)}")
+    fname, kind = BUILTIN_CURVES[name]
+    source = resources.files("jaxsiren").joinpath("data", "psd", fname)
+    table = _parse_table(source.read_text(), f"jaxsiren/data/psd/{fname}")
+    return noise_curve_from_table(name, table[:, 0], table[:, 1], kind)
+
+
+# --- Product integration against 1/S_n --------------------------------------------------
+#
+# Tabulated curves carry narrow features (ET-D: suspension and violin-mode spikes one
+# table cell wide, e.g. x15 in ASD at 420 Hz). A rule with nodes mapped onto each event's
+# band samples them at random and converges like 1/n. Instead the rough, known factor
+# W(u) = f^(-4/3)/S_n(f) (u = ln f) is integrated exactly, table cell by table cell, against
+# the interpolation polynomials of a coarse grid of nodes in u; only the remaining factor
+# |h|^2 f^(7/3), smooth in u, is interpolated. Panels of two cells use quadratic
+# interpolation (Simpson-like, error O(h^4); linear where that would give a negative
+# weight); the panel holding an event's upper cut-off
+# uses linear interpolation with exact partial integrals (positive weights), so one grid
+# serves every event.
+
+
+def _exp_poly_moments(d, lw_a, lw_b, xp=np):
+    """M_p = ∫ e^{lw} t^p du (p = 0, 1, 2) over a segment of width d; lw linear from lw_a to lw_b.
+
+    t runs from 0 to 1 across the segment. Exact, with Taylor series where the exponent
+    changes by less than 1e-3 (where the closed forms cancel).
+    """
+    x = lw_b - lw_a
+    small = xp.abs(x) < 1e-3
+    xs = xp.where(small, 1.0, x)
+    ex = xp.exp(xs)
+    m0 = xp.where(small, 1 + x / 2 + x**2 / 6 + x**3 / 24 + x**4 / 120, xp.expm1(xs) / xs)
+    m1 = xp.where(small, 1 / 2 + x / 3 + x**2 / 8 + x**3 / 30 + x**4 / 144, (ex * (xs - 1.0) + 1.0) / xs**2)
+    m2 = xp.where(
+        small, 1 / 3 + x / 4 + x**2 / 10 + x**3 / 36 + x**4 / 168, (ex * (xs**2 - 2 * xs + 2) - 2) / xs**3
+    )
+    scale = d * xp.exp(lw_a)
+    return scale * m0, scale * m1, scale * m2
+
+
+def _linear_pieces(nodes, a, b, lw_a, lw_b, xp=np):
+    """∫ W (1 - s) and ∫ W s over segments [a, b], each inside one node cell; s = place in the cell."""
+    n = nodes.shape[0]
+    cell = xp.clip(xp.searchsorted(nodes, a, side="right") - 1, 0, n - 2)
+    h = nodes[cell + 1] - nodes[cell]
+    s_a, s_b = (a - nodes[cell]) / h, (b - nodes[cell]) / h
+    m0, m1, _ = _exp_poly_moments(b - a, lw_a, lw_b, xp)
+    # s = s_a + (s_b - s_a) t along the segment.
+    s_int = s_a * m0 + (s_b - s_a) * m1
+    return m0 - s_int, s_int
+
+
+class ProductGrid(eqx.Module):
+    """Nodes in u = ln f with exact weights of W(u) = f^(-4/3)/S_n against their interpolants.
+
+    ``product_weights(grid, u_cut)`` gives Omega_k with sum_k Omega_k g(u_k) ≈ ∫^{u_cut} g W du
+    for smooth g. Arrays are numpy float64 (see `NoiseCurve`).
+    """
+
+    u_nodes: np.ndarray
+    """ln f of the n nodes [ln Hz], increasing, n odd."""
+    u_fine: np.ndarray
+    """Union of nodes and table knots: W is exactly exponential between consecutive points."""
+    lw_fine: np.ndarray
+    """ln W at u_fine."""
+    quad: np.ndarray
+    """Quadratic-interpolation weights of each whole panel (two cells) for its 3 nodes."""
+    lin_left: np.ndarray
+    """∫ W (1 - s) du over each whole cell (n-1,); s is the position within the cell."""
+    lin_right: np.ndarray
+    """∫ W s du over each whole cell (n-1,)."""
+    cum_left: np.ndarray
+    """∫ W (1 - s) du from the start of the point's own cell to each u_fine (0 at nodes)."""
+    cum_right: np.ndarray
+    """∫ W s du from the start of the point's own cell to each u_fine (0 at nodes)."""
+
+
+def product_grid(curve: NoiseCurve, u_lo: float, u_hi: float, n: int) -> ProductGrid:
+    """The `ProductGrid` of `curve` with n (odd) nodes uniform in ln f on [u_lo, u_hi] ∩ band."""
+    u_lo = max(u_lo, float(curve.log_f[0]))
+    u_hi = min(u_hi, float(curve.log_f[-1]))
+    if not u_hi > u_lo:
+        raise ValueError(f"noise curve {curve.name!r} has no band inside [{np.exp(u_lo)}, {np.exp(u_hi)}] Hz")
+    if n < 3 or n % 2 == 0:
+        raise ValueError(f"the product grid needs an odd number of nodes >= 3, got {n}")
+    nodes = np.linspace(u_lo, u_hi, n)
+    knots = curve.log_f[(curve.log_f > u_lo) & (curve.log_f < u_hi)]
+    fine = np.unique(np.concatenate([nodes, knots]))
+    lw = -(4.0 / 3.0) * fine - np.interp(fine, curve.log_f, curve.log_psd)
+    a, b, lw_a, lw_b = fine[:-1], fine[1:], lw[:-1], lw[1:]
+    seg_l, seg_r = _linear_pieces(nodes, a, b, lw_a, lw_b)
+    cell = np.clip(np.searchsorted(nodes, a, side="right") - 1, 0, n - 2)
+    # Running sums that restart at every node: no subtraction of large running totals, so
+    # the weights of low-sensitivity cells keep their digits.
+    cum_l, cum_r = np.zeros(fine.size), np.zeros(fine.size)
+    for c in range(n - 1):
+        seg = np.nonzero(cell == c)[0]
+        cum_l[seg[1:]] = np.cumsum(seg_l[seg[:-1]])
+        cum_r[seg[1:]] = np.cumsum(seg_r[seg[:-1]])
+    # Quadratic Lagrange basis of each panel, restricted to a segment, is a quadratic in t:
+    # fit it from t = 0, 1/2, 1 and integrate against the exact moments.
+    panel = cell // 2
+    y = nodes[2 * panel][:, None] + np.array([0.0, 1.0, 2.0]) * (nodes[1] - nodes[0])
+    m0, m1, m2 = _exp_poly_moments(b - a, lw_a, lw_b)
+    quad = np.zeros(((n - 1) // 2, 3))
+    for j in range(3):
+        others = [y[:, i] for i in range(3) if i != j]
+        basis = lambda u, o=others, j=j: (u - o[0]) * (u - o[1]) / ((y[:, j] - o[0]) * (y[:, j] - o[1]))  # noqa: E731
+        l0, lh, l1 = basis(a), basis(0.5 * (a + b)), basis(b)
+        c2 = 2.0 * (l0 - 2.0 * lh + l1)
+        c1 = l1 - l0 - c2
+        quad[:, j] = np.bincount(panel, l0 * m0 + c1 * m1 + c2 * m2, minlength=(n - 1) // 2)
+    lin_l = np.bincount(cell, seg_l, minlength=n - 1)
+    lin_r = np.bincount(cell, seg_r, minlength=n - 1)
+    # Where W changes steeply within a panel (ET-D's low-frequency wall, a spike) the
+    # quadratic weights can turn negative; those panels fall back to linear weights, so
+    # every weight is >= 0 and the whitened strain sqrt(weight) h stays defined.
+    bad = quad.min(axis=1) < 0
+    linear = np.stack([lin_l[0::2], lin_r[0::2] + lin_l[1::2], lin_r[1::2]], axis=1)
+    quad[bad] = linear[bad]
+    return ProductGrid(
+        u_nodes=nodes,
+        u_fine=fine,
+        lw_fine=lw,
+        quad=quad,
+        lin_left=lin_l,
+        lin_right=lin_r,
+        cum_left=cum_l,
+        cum_right=cum_r,
+    )
+
+
+def product_weights(grid: ProductGrid, u_cut):
+    """Omega_k, shape (n,), of `ProductGrid` for an upper cut-off u_cut = ln f_cut.
+
+    Whole panels below the cut: quadratic weights; the panel holding the cut: linear
+    weights with the exact partial integral; above: zero.
+    """
+    x, fine, lw = (jnp.asarray(a) for a in (grid.u_nodes, grid.u_fine, grid.lw_fine))
+    n, m = x.shape[0], fine.shape[0]
+    n_panel = (n - 1) // 2
+    u = jnp.clip(u_cut, x[0], x[-1])
+    everything = u >= x[-1]
+    c = jnp.clip(jnp.searchsorted(x, u, side="right") - 1, 0, n - 2)
+    p = jnp.where(everything, n_panel, c // 2)
+    # Quadratic part: panels i < p.
+    q = jnp.asarray(grid.quad) * (jnp.arange(n_panel) < p)[:, None]
+    even = jnp.concatenate([q[:, 0], jnp.zeros(1)]) + jnp.concatenate([jnp.zeros(1), q[:, 2]])
+    quad_w = jnp.zeros(n).at[0::2].set(even).at[1::2].set(q[:, 1])
+    # Linear part: the cells of panel p up to the cut, the cut cell exactly.
+    j = jnp.clip(jnp.searchsorted(fine, u, side="right") - 1, 0, m - 2)
+    slope = (lw[j + 1] - lw[j]) / (fine[j + 1] - fine[j])
+    part_l, part_r = _linear_pieces(x, fine[j], u, lw[j], lw[j] + slope * (u - fine[j]), jnp)
+    cut_l = jnp.asarray(grid.cum_left)[j] + part_l
+    cut_r = jnp.asarray(grid.cum_right)[j] + part_r
+    k = jnp.arange(n - 1)
+    in_panel = (k >= 2 * p) & ~everything
+    i_l = jnp.where(
+        in_panel & (k < c), jnp.asarray(grid.lin_left), jnp.where(in_panel & (k == c), cut_l, 0.0)
+    )
+    i_r = jnp.where(
+        in_panel & (k < c), jnp.asarray(grid.lin_right), jnp.where(in_panel & (k == c), cut_r, 0.0)
+    )
+    lin_w = jnp.concatenate([i_l, jnp.zeros(1)]) + jnp.concatenate([jnp.zeros(1), i_r])
+    return quad_w + lin_w
