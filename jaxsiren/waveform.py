@@ -89,7 +89,8 @@ def pn_phase(
 ) -> Float[Array, "*f"]:
     r"""3.5PN TaylorF2 phase [rad], $\Phi = \frac{3}{128\eta x^5}\sum_{i=0}^7 \psi_i x^i$.
 
-    $x = (\pi M f)^{1/3}$, M the detector-frame total mass. Coefficients: Sathyaprakash & Schutz 2009 (Living Rev. Rel. 12, 2), as Eq. 3.18 of
+    $x = (\pi M f)^{1/3}$, M the detector-frame total mass. Coefficients: Sathyaprakash &
+    Schutz 2009 (Living Rev. Rel. 12, 2), as Eq. 3.18 of
     Buonanno et al. 2009 (arXiv:0907.0700) with $\psi_5 \propto 1 + 3\ln(x/x_{LSO})$,
     $x_{LSO} = 6^{-1/2}$ (physics_facts.md 1.2). It is $2\Psi(f/2)$ of the paper at phi_c = 0.
     """
