@@ -46,7 +46,7 @@ ev = js.SourceParams(
 ref_net = js.network("ET+CE", n_freq=100_001, rule="simpson")
 ref = js.snr(ev, ref_net, per_detector=True, chunk_size=4)
 
-counts = (101, 201, 401) if args.small else (51, 101, 201, 301, 401, 601, 801, 1601, 3201)
+counts = (101, 201) if args.small else (51, 101, 201, 401, 801, 1601, 3201)
 for rule in js.network_module.RULES:
     for nf in counts:
         net = js.network("ET+CE", n_freq=nf, rule=rule)
