@@ -28,7 +28,20 @@ from jaxsiren.detectors import (
     et_triangle,
     position,
 )
+from jaxsiren.fisher import Inverse, fisher_matrix, invert_fisher
 from jaxsiren.network import Network, network, snr, whitened_strain
+from jaxsiren.priors import (
+    DistanceError,
+    FaceOnPrior,
+    FlatPrior,
+    JetPrior,
+    MeasuredVPrior,
+    Prior,
+    distance_error,
+    lensing_error,
+    sigma_dl_0,
+    total_error,
+)
 from jaxsiren.psd import NoiseCurve, load_noise_curve, noise_curve
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams, f_lso, pn_phase, strain, time_to_merger
 
@@ -37,6 +50,19 @@ PARAMETER_FIELDS = ("mc", "eta", "dl", "theta", "phi", "psi", "v", "tc", "phic")
 __version__ = "0.1.0"
 
 __all__ = [
+    "DistanceError",
+    "FaceOnPrior",
+    "FlatPrior",
+    "Inverse",
+    "JetPrior",
+    "MeasuredVPrior",
+    "Prior",
+    "distance_error",
+    "fisher_matrix",
+    "invert_fisher",
+    "lensing_error",
+    "sigma_dl_0",
+    "total_error",
     "PARAMETER_FIELDS",
     "PARAMETER_NAMES",
     "Cosmology",

@@ -1,0 +1,134 @@
+r"""Fisher matrices of a batch of events by forward-mode autodiff (paper Eqs. 12-17).
+
+$\Gamma_{ij} = \sum_I (\partial_i \tilde h_I | \partial_j \tilde h_I)$ is computed as
+$\Re \sum_k \partial_i \hat h_k^* \partial_j \hat h_k$ over the whitened strains of every
+detector (`jaxsiren.network.whitened_strain`), with the Jacobian from ``jax.jacfwd``
+(few real inputs, thousands of complex outputs) and ``vmap`` outside it; the batch runs
+in chunks under ``lax.map`` so memory stays bounded. No derivative is written by hand.
+
+Parameters (`wrt`, any subset in any order): ``tc`` [s], ``phic`` [rad], ``mc`` [Msun]
+or ``ln_mc``, ``eta``, ``theta``, ``phi``, ``psi`` [rad], ``v`` or ``iota`` [rad],
+``dl`` [Mpc] or ``ln_dl``.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from jaxsiren._checks import is_concrete, require_x64
+from jaxsiren.network import DEFAULT_CHUNK, Network, as_batch, whitened_strain
+from jaxsiren.waveform import SourceParams
+
+# name -> (field of SourceParams, map from the parameter to the field, and back)
+_PARAMETERS = {
+    "tc": ("tc", None),
+    "phic": ("phic", None),
+    "mc": ("mc", None),
+    "ln_mc": ("mc", (jnp.log, jnp.exp)),
+    "eta": ("eta", None),
+    "theta": ("theta", None),
+    "phi": ("phi", None),
+    "psi": ("psi", None),
+    "v": ("v", None),
+    "iota": ("v", (jnp.arccos, jnp.cos)),
+    "dl": ("dl", None),
+    "ln_dl": ("dl", (jnp.log, jnp.exp)),
+}
+ALL_PARAMETERS = ("tc", "phic", "mc", "eta", "theta", "phi", "psi", "v", "dl")
+PAPER_PARAMETERS = ("dl", "v")
+
+
+def _check_wrt(wrt: tuple[str, ...]) -> tuple[str, ...]:
+    wrt = tuple(wrt)
+    unknown = [p for p in wrt if p not in _PARAMETERS]
+    if unknown:
+        raise ValueError(f"unknown Fisher parameter(s) {unknown}; choose from {sorted(_PARAMETERS)}")
+    fields = [_PARAMETERS[p][0] for p in wrt]
+    if len(set(fields)) != len(fields):
+        raise ValueError(f"wrt names one physical parameter twice: {wrt}")
+    if not wrt:
+        raise ValueError("wrt must name at least one parameter")
+    return wrt
+
+
+def parameter_values(ev: SourceParams, wrt: tuple[str, ...]) -> Float[Array, "*n k"]:
+    """The values of the `wrt` parameters of `ev`, stacked on the last axis."""
+    out = []
+    for name in wrt:
+        field, maps = _PARAMETERS[name]
+        x = jnp.asarray(getattr(ev, field))
+        out.append(maps[0](x) if maps else x)
+    return jnp.stack(out, axis=-1)
+
+
+def with_parameters(ev: SourceParams, wrt: tuple[str, ...], values) -> SourceParams:
+    """`ev` with the `wrt` parameters replaced by `values` (last axis)."""
+    for i, name in enumerate(wrt):
+        field, maps = _PARAMETERS[name]
+        x = values[..., i]
+        ev = eqx.tree_at(lambda e, f=field: getattr(e, f), ev, maps[1](x) if maps else x)
+    return ev
+
+
+def _fisher_one(ev, net, wrt, earth_rotation):
+    def strains(theta):
+        return whitened_strain(with_parameters(ev, wrt, theta), net, earth_rotation).reshape(-1)
+
+    jac = jax.jacfwd(strains)(parameter_values(ev, wrt))  # complex (n_det * n_freq, k)
+    return jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))
+
+
+@eqx.filter_jit
+def _fisher_batch(ev, net, wrt, earth_rotation, chunk_size):
+    return jax.lax.map(lambda e: _fisher_one(e, net, wrt, earth_rotation), ev, batch_size=chunk_size)
+
+
+def fisher_matrix(
+    ev: SourceParams,
+    net: Network,
+    wrt: tuple[str, ...] = PAPER_PARAMETERS,
+    *,
+    earth_rotation: bool = True,
+    chunk_size: int = DEFAULT_CHUNK,
+) -> Float[Array, "*n k k"]:
+    """Network Fisher matrices of every event over `wrt`, shape ``ev.shape + (k, k)``.
+
+    The default is the paper's (d_L [Mpc], v) block. ``earth_rotation=False`` holds the
+    detectors at their orientation at t_c (the paper's simplified regime). Events run
+    in chunks of `chunk_size` (peak memory ~ chunk * n_det * n_freq * k complex numbers).
+    Concrete inputs are validated first.
+    """
+    require_x64("jaxsiren.fisher_matrix")
+    wrt = _check_wrt(wrt)
+    if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
+        ev.validate()
+    flat, shape = as_batch(ev)
+    fim = _fisher_batch(flat, net, wrt, bool(earth_rotation), int(chunk_size))
+    return fim.reshape(*shape, len(wrt), len(wrt))
+
+
+class Inverse(eqx.Module):
+    """Covariance from a Fisher matrix, with the inversion's own error."""
+
+    cov: Float[Array, "*n k k"]
+    rel_error: Float[Array, "*n"]
+    """max |F C - I| after Jacobi scaling: how far the inversion can be trusted."""
+
+
+def invert_fisher(fim: Float[Array, "*n k k"]) -> Inverse:
+    """Invert Fisher matrices after Jacobi (unit-diagonal) scaling, by Cholesky.
+
+    Entries of GW Fisher matrices span ~20 orders of magnitude; scaling first keeps the
+    condition number meaningful. Singular or indefinite matrices give NaN in `cov` and
+    `rel_error`; check `rel_error` (e.g. < 1e-6) before using the result.
+    """
+    require_x64("jaxsiren.invert_fisher")
+    fim = jnp.asarray(fim)
+    d = jnp.sqrt(jnp.diagonal(fim, axis1=-2, axis2=-1))
+    scaled = fim / (d[..., :, None] * d[..., None, :])
+    eye = jnp.eye(fim.shape[-1])
+    chol = jnp.linalg.cholesky(scaled)
+    inv_scaled = jax.scipy.linalg.cho_solve((chol, True), jnp.broadcast_to(eye, scaled.shape))
+    err = jnp.max(jnp.abs(scaled @ inv_scaled - eye), axis=(-2, -1))
+    return Inverse(cov=inv_scaled / (d[..., :, None] * d[..., None, :]), rel_error=err)

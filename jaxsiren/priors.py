@@ -1,0 +1,236 @@
+r"""Short-GRB priors on the inclination and the d_L error of each event (paper Secs. 2.3, 3.2, 5).
+
+The GW likelihood of one event, linearised about the truth with its (d_L, v) Fisher block
+Gamma, is $\exp(-\frac12 \Delta^T \Gamma \Delta)$. A prior on v from the GRB breaks the
+d_L-v degeneracy near face-on. Two ways to turn this into an error on d_L:
+
+* ``method="gaussian"``: invert Gamma + diag(0, 1/sigma_v^2) (Gaussian priors in v only);
+  the paper's simplified formulas (Eqs. simplified fisher and new_error) are its limits.
+* ``method="posterior"`` (default): the paper's "integrating over the entire distribution".
+  d_L is Gaussian given v, so it is marginalised analytically; the posterior of v,
+  $\propto \exp[-\frac12 \kappa (v - v_0)^2] p(v)$ with $\kappa = \Gamma_{vv} -
+  \Gamma_{dv}^2/\Gamma_{dd}$, is truncated to its physical range (v <= 1; the paper keeps
+  v >= 0, face-on and face-off being equivalent), and its mean and variance set those of
+  d_L: $E[d] = d_0 - (\Gamma_{dv}/\Gamma_{dd})(E[v] - v_0)$,
+  $Var[d] = 1/\Gamma_{dd} + (\Gamma_{dv}/\Gamma_{dd})^2 Var[v]$. Gaussian priors use the
+  truncated-normal closed form; any prior can use fixed-node quadrature in iota.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+from jax.scipy.special import log_ndtr
+from jaxtyping import Array, ArrayLike, Float
+
+from jaxsiren._checks import check_range
+from jaxsiren._quadrature import gauss_legendre
+
+# Physical range of v used by the posterior (the paper's positive-v convention).
+V_RANGE = (0.0, 1.0)
+# Gauss-Legendre nodes in iota over the window where likelihood and prior overlap.
+N_POSTERIOR_NODES = 96
+# Half-width of the windows, in standard deviations of each factor.
+_WINDOW_SIGMAS = 12.0
+
+
+class Prior(eqx.Module):
+    """A prior on v = cos(iota) for one event, given the event's true v (some priors use it)."""
+
+    def log_density_iota(self, iota, v_true):
+        """ln p(iota) up to a constant (density in iota, for quadrature in iota)."""
+        raise NotImplementedError
+
+    def gaussian_in_v(self, v_true):
+        """(mean, precision) if the prior is Gaussian in v, else None."""
+        return None
+
+    def support_v(self, v_true):
+        """A range (lo, hi) of v outside which the prior is negligible."""
+        return V_RANGE
+
+
+class _GaussianV(Prior):
+    sigma_v: Float[ArrayLike, ""]
+
+    def __check_init__(self):
+        check_range("sigma_v", self.sigma_v, 0.0, jnp.inf, lo_open=True, hi_open=True)
+
+    def mean(self, v_true):
+        raise NotImplementedError
+
+    def gaussian_in_v(self, v_true):
+        return self.mean(v_true), 1.0 / jnp.asarray(self.sigma_v) ** 2
+
+    def log_density_iota(self, iota, v_true):
+        v = jnp.cos(iota)
+        return -0.5 * ((v - self.mean(v_true)) / self.sigma_v) ** 2 + jnp.log(jnp.sin(iota))
+
+    def support_v(self, v_true):
+        m = self.mean(v_true)
+        return m - _WINDOW_SIGMAS * self.sigma_v, m + _WINDOW_SIGMAS * self.sigma_v
+
+
+class FaceOnPrior(_GaussianV):
+    r"""$p(v) \propto \exp[-(1 - v)^2/(2\sigma_v^2)]$, centred at face-on (paper Eq. vprior)."""
+
+    def mean(self, v_true):
+        return jnp.ones_like(jnp.asarray(v_true, dtype=float))
+
+
+class MeasuredVPrior(_GaussianV):
+    r"""$p(v) \propto \exp[-(v - \bar v)^2/(2\sigma_v^2)]$, $\bar v$ the event's true v.
+
+    The GRB measured v with precision sigma_v (paper Sec. 5.1, "varied v-bar").
+    """
+
+    def mean(self, v_true):
+        return jnp.asarray(v_true, dtype=float)
+
+
+class JetPrior(Prior):
+    r"""Gaussian jet profile $p(\iota) \propto \exp[-\iota^2/(2\sigma_\iota^2)]$ (paper Eq. iota_prior)."""
+
+    sigma_iota: Float[ArrayLike, ""]
+    """Width of the jet profile [rad]."""
+
+    def __check_init__(self):
+        check_range("sigma_iota [rad]", self.sigma_iota, 0.0, jnp.pi, lo_open=True)
+
+    def log_density_iota(self, iota, v_true):
+        return -0.5 * (iota / self.sigma_iota) ** 2
+
+    def support_v(self, v_true):
+        return jnp.cos(jnp.minimum(_WINDOW_SIGMAS * self.sigma_iota, jnp.pi)), 1.0
+
+
+class FlatPrior(Prior):
+    """No information from the counterpart: flat in v on the physical range."""
+
+    def log_density_iota(self, iota, v_true):
+        return jnp.log(jnp.sin(iota))
+
+
+class DistanceError(eqx.Module):
+    """Instrumental d_L error of each event."""
+
+    sigma: Float[Array, "*n"]
+    """Standard deviation of d_L [Mpc]; +inf where the Fisher matrix is singular."""
+    bias: Float[Array, "*n"]
+    """Shift of the posterior mean of d_L from the truth [Mpc]."""
+    singular: Array
+    """True where (Fisher + prior) cannot be inverted (e.g. v = 1 without a prior)."""
+
+
+def _blocks(fim):
+    fim = jnp.asarray(fim)
+    return fim[..., 0, 0], fim[..., 0, 1], fim[..., 1, 1]
+
+
+def _truncated_normal_moments(mu, sd, lo, hi):
+    """Mean and variance of N(mu, sd^2) truncated to [lo, hi], stable in log space."""
+    a, b = (lo - mu) / sd, (hi - mu) / sd
+    log_z = log_ndtr(b) + jnp.log1p(-jnp.exp(log_ndtr(a) - log_ndtr(b)))
+    log_phi = lambda x: -0.5 * x**2 - 0.5 * jnp.log(2 * jnp.pi)  # noqa: E731
+    ra, rb = jnp.exp(log_phi(a) - log_z), jnp.exp(log_phi(b) - log_z)
+    mean = mu + sd * (ra - rb)
+    var = sd**2 * (1.0 + a * ra - b * rb - (ra - rb) ** 2)
+    return mean, var
+
+
+def _v_moments_closed_form(kappa, v0, prior_mean, prior_prec, lo, hi):
+    prec = kappa + prior_prec
+    mu = (kappa * v0 + prior_prec * prior_mean) / prec
+    return _truncated_normal_moments(mu, 1.0 / jnp.sqrt(prec), lo, hi)
+
+
+def _v_moments_quadrature(kappa, v0, prior, lo, hi, n_nodes):
+    # Window: where the likelihood and the prior overlap, inside [lo, hi]; in iota.
+    width_l = _WINDOW_SIGMAS / jnp.sqrt(jnp.maximum(kappa, 1e-300))
+    p_lo, p_hi = prior.support_v(v0)
+    w_lo = jnp.clip(jnp.maximum(v0 - width_l, p_lo), lo, hi)
+    w_hi = jnp.clip(jnp.minimum(v0 + width_l, p_hi), lo, hi)
+    empty = w_hi <= w_lo  # likelihood and prior in conflict: integrate the whole range
+    w_lo, w_hi = jnp.where(empty, lo, w_lo), jnp.where(empty, hi, w_hi)
+    iota, w = gauss_legendre(jnp.arccos(w_hi), jnp.arccos(w_lo), n_nodes)
+    v = jnp.cos(iota)
+    log_p = -0.5 * kappa[..., None] * (v - v0[..., None]) ** 2 + prior.log_density_iota(iota, v0[..., None])
+    p = w * jnp.exp(log_p - jnp.max(log_p, axis=-1, keepdims=True))
+    norm = jnp.sum(p, axis=-1)
+    mean = jnp.sum(p * v, axis=-1) / norm
+    var = jnp.sum(p * (v - mean[..., None]) ** 2, axis=-1) / norm
+    return mean, var
+
+
+def distance_error(
+    fim: Float[ArrayLike, "*n 2 2"],
+    dl: Float[ArrayLike, "*n"],
+    v: Float[ArrayLike, "*n"],
+    prior: Prior | None = None,
+    method: str = "posterior",
+    *,
+    v_range: tuple[float, float] = V_RANGE,
+    quadrature: bool | None = None,
+    n_nodes: int = N_POSTERIOR_NODES,
+) -> DistanceError:
+    """Instrumental d_L error of each event from its (d_L, v) Fisher block `fim`.
+
+    `dl` [Mpc] and `v` are the events' true values; `prior` is one of `FaceOnPrior`,
+    `MeasuredVPrior`, `JetPrior`, `FlatPrior` (None means flat). `method` is
+    "posterior" (default; see the module docstring) or "gaussian". For "posterior",
+    `quadrature` forces the fixed-node quadrature (default: closed form for Gaussian
+    priors, quadrature otherwise).
+
+    Never NaN: where Fisher plus prior is singular (v = 1 without a prior, method
+    "gaussian"), sigma is +inf and `singular` is True.
+    """
+    prior = FlatPrior() if prior is None else prior
+    g_dd, g_dv, g_vv = _blocks(fim)
+    dl = jnp.asarray(dl, dtype=float)
+    v0 = jnp.broadcast_to(jnp.asarray(v, dtype=float), g_dd.shape)
+    gauss = prior.gaussian_in_v(v0)
+    if method == "gaussian":
+        if gauss is None:
+            raise ValueError(f"method 'gaussian' needs a prior Gaussian in v; {type(prior).__name__} is not")
+        m, p = gauss
+        p_vv = g_vv + p
+        det = g_dd * p_vv - g_dv**2
+        singular = det <= 1e-12 * g_dd * p_vv
+        safe_det = jnp.where(singular, 1.0, det)
+        var = jnp.where(singular, jnp.inf, p_vv / safe_det)
+        # Mean shift: Sigma (0, p (m - v0)); its d_L component.
+        bias = jnp.where(singular, 0.0, -g_dv / safe_det * p * (m - v0))
+        return DistanceError(sigma=jnp.sqrt(var), bias=bias, singular=singular)
+    if method != "posterior":
+        raise ValueError(f"method must be 'posterior' or 'gaussian', got {method!r}")
+    lo, hi = v_range
+    if not -1.0 <= lo < hi <= 1.0:
+        raise ValueError(f"v_range must satisfy -1 <= lo < hi <= 1, got {v_range}")
+    kappa = jnp.maximum(g_vv - g_dv**2 / g_dd, 0.0)  # Schur complement; >= 0 up to round-off
+    use_quad = gauss is None if quadrature is None else quadrature
+    if use_quad:
+        mean_v, var_v = _v_moments_quadrature(kappa, v0, prior, lo, hi, n_nodes)
+    else:
+        mean_v, var_v = _v_moments_closed_form(kappa, v0, gauss[0], gauss[1], lo, hi)
+    slope = g_dv / g_dd
+    var = 1.0 / g_dd + slope**2 * var_v
+    return DistanceError(
+        sigma=jnp.sqrt(var), bias=-slope * (mean_v - v0), singular=jnp.zeros(g_dd.shape, bool)
+    )
+
+
+def sigma_dl_0(dl: Float[ArrayLike, "*n"], snr: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
+    """The "widely adopted" error 2 d_L/rho [Mpc] (paper Sec. 2.2)."""
+    return 2.0 * jnp.asarray(dl) / jnp.asarray(snr)
+
+
+def lensing_error(z: Float[ArrayLike, "*n"], dl: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
+    r"""Weak-lensing error $0.066\,[(1 - (1+z)^{-1/4})/0.25]^{1.8} d_L$ [Mpc].
+
+    The fit of Hirata, Holz & Cutler 2010 as used by Tamanini et al. 2016 (paper Sec. 3.2).
+    """
+    z = jnp.asarray(z)
+    return 0.066 * ((1.0 - (1.0 + z) ** -0.25) / 0.25) ** 1.8 * jnp.asarray(dl)
+
+
+def total_error(*errors: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
+    """Errors added in quadrature [Mpc] (paper Eq. for sigma_tot)."""
+    return jnp.sqrt(sum(jnp.asarray(e) ** 2 for e in errors))
