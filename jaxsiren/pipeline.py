@@ -3,17 +3,22 @@
 This is the only module that reaches across the whole stack.
 """
 
+from importlib.metadata import version
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from jaxsiren.catalog import Catalog, simulate_catalog
+from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
 from jaxsiren.detectors import et_triangle
 from jaxsiren.fisher import fisher_matrix
 from jaxsiren.network import network
-from jaxsiren.priors import FaceOnPrior, distance_error
+from jaxsiren.population import SFR_MODELS, FiducialSFR, Population, redshift_table
+from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior, distance_error, lensing_error
 from jaxsiren.waveform import SourceParams
 
 # GW170817-like masses of the paper's Fig. sigma_vs_v: source-frame chirp mass 1.188 Msun,
@@ -76,3 +81,119 @@ def sigma_vs_v_study(
             err = distance_error(fim, ev.dl, ev.v, FaceOnPrior(s), method=method)
             out[i, j] = np.asarray(jnp.mean(err.sigma / ev.dl, axis=-1))
     return SigmaVsV(v=v, z=z, sigma_v=jnp.asarray(sigma_v), rel_error=jnp.asarray(out), detector=det.name)
+
+
+# --- Catalogs from configurations (paper Secs. 2.4 and 3.1-3.2) ---------------------------
+
+# The paper's numbers (Du & Xu), for the comparison tables.
+PAPER = {
+    "A": {"acceptance_rate": 0.789, "snr_mean": 22.45, "snr_std": 13.68},
+    "B": {"acceptance_rate": 0.824, "snr_mean": 22.68, "snr_std": 14.16},
+    "C": {"acceptance_rate": 0.357, "snr_mean": 13.08, "snr_std": 8.53},
+    "D": {"acceptance_rate": 0.435, "snr_mean": 13.48, "snr_std": 8.60},
+}
+
+
+def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
+    return FlatLambdaCDM(H0=cfg.H0, Om=cfg.Om)
+
+
+def population_of(cfg: Configuration) -> Population:
+    sfr = FiducialSFR(pop3=cfg.pop3) if cfg.sfr == "fiducial" else SFR_MODELS[cfg.sfr]()
+    return Population(sfr=sfr, mass_mean=cfg.mass_mean, mass_std=cfg.mass_std, z_max=cfg.z_max)
+
+
+def priors_of(cfg: Configuration) -> tuple[Prior, Prior]:
+    """(analysis prior, distribution the true v is drawn from) of a configuration."""
+    if cfg.prior == "jet":
+        jet = JetPrior(cfg.jet_width)
+        return jet, jet
+    face_on = FaceOnPrior(cfg.sigma_v)
+    if cfg.prior == "measured_v":
+        return MeasuredVPrior(cfg.sigma_v), face_on
+    return face_on, face_on
+
+
+def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Catalog:
+    """The catalog of a configuration (seeded by ``cfg.seed``)."""
+    analysis, drawn = priors_of(cfg)
+    return simulate_catalog(
+        jax.random.key(cfg.seed),
+        network=network(cfg.network),
+        population=population_of(cfg),
+        prior=analysis,
+        inclination=drawn,
+        cosmo=cosmology_of(cfg),
+        snr_threshold=cfg.threshold,
+        n_events=cfg.n_events,
+        method=cfg.method,
+        batch_size=batch_size,
+        metadata={"configuration": cfg.to_dict(), "seed": cfg.seed, "jaxsiren": version("jaxsiren")},
+        progress=progress,
+    )
+
+
+def theory_redshift_curve(cfg: Configuration, n: int = 401) -> tuple[np.ndarray, np.ndarray]:
+    """(z, P(z)) of a configuration's population on (0, z_max) (paper Eq. redshift distribution)."""
+    table = redshift_table(cosmology_of(cfg), population_of(cfg))
+    z = np.linspace(0.0, cfg.z_max, n)
+    return z, np.interp(z, np.asarray(table.z), np.asarray(table.pdf))
+
+
+def lensing_curve(z: np.ndarray) -> np.ndarray:
+    """sigma_lens/d_L as a function of z (the distance cancels)."""
+    return np.asarray(lensing_error(jnp.asarray(z), 1.0))
+
+
+def fiducial_distance_curve(cfg: Configuration, z: np.ndarray) -> np.ndarray:
+    return np.asarray(luminosity_distance(cosmology_of(cfg), jnp.asarray(z)))
+
+
+def _bootstrap(x: np.ndarray, stat, n: int = 400, seed: int = 0) -> float:
+    rng = np.random.default_rng(seed)
+    return float(np.std([stat(x[rng.integers(0, x.size, x.size)]) for _ in range(n)]))
+
+
+def compare_catalog_statistics(catalogs: dict[str, Catalog]) -> list[dict]:
+    """Acceptance rates and SNR (mean, std) beside the paper's, with Monte-Carlo scatter.
+
+    Scatter: binomial for the acceptance rate, bootstrap over events for the SNR moments.
+    `pull` is (ours - paper)/scatter.
+    """
+    rows = []
+    for name, cat in catalogs.items():
+        paper = PAPER.get(name, {})
+        p = cat.acceptance_rate
+        ours = {"acceptance_rate": p, "snr_mean": float(np.mean(cat.snr)), "snr_std": float(np.std(cat.snr))}
+        scatter = {
+            "acceptance_rate": float(np.sqrt(p * (1 - p) / cat.n_drawn)),
+            "snr_mean": _bootstrap(cat.snr, np.mean),
+            "snr_std": _bootstrap(cat.snr, np.std),
+        }
+        for quantity, value in ours.items():
+            ref = paper.get(quantity)
+            rows.append(
+                {
+                    "configuration": name,
+                    "quantity": quantity,
+                    "ours": value,
+                    "scatter": scatter[quantity],
+                    "paper": ref,
+                    "pull": None if ref is None else (value - ref) / scatter[quantity],
+                }
+            )
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """Rows of `compare_*` functions as a markdown table."""
+    out = [
+        "| configuration | quantity | ours | MC scatter | paper | (ours-paper)/scatter |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        paper = "-" if r["paper"] is None else f"{r['paper']:.4g}"
+        pull = "-" if r["pull"] is None else f"{r['pull']:+.1f}"
+        cells = [r["configuration"], r["quantity"], f"{r['ours']:.4g}", f"{r['scatter']:.2g}", paper, pull]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out)

@@ -66,3 +66,115 @@ def plot_sigma_vs_v(result) -> plt.Figure:
     ax.set_title(f"one stationary {result.detector} interferometer, GW170817-like masses", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     return fig
+
+
+def binned_mean(x, y, edges):
+    """Mean of y in bins of x (NaN where a bin is empty); bin centres."""
+    x, y = np.asarray(x), np.asarray(y)
+    idx = np.digitize(x, edges) - 1
+    means = np.array([np.mean(y[idx == k]) if np.any(idx == k) else np.nan for k in range(len(edges) - 1)])
+    return 0.5 * (edges[1:] + edges[:-1]), means
+
+
+def plot_redshift_distributions(panels: dict, theory: tuple, z_max: float = 10.0) -> plt.Figure:
+    """Paper Fig. z_distribution: histograms of detected z with the theory P(z).
+
+    `panels` maps a panel title to {label: catalog}; `theory` is (z, P(z)).
+    """
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels), 3.8), squeeze=False)
+    bins = np.linspace(0.0, z_max, 41)
+    for ax, (title, cats) in zip(axes[0], panels.items(), strict=True):
+        for k, (label, cat) in enumerate(cats.items()):
+            # Normalised as P(z) on (0, z_max) over all *drawn* sources: the detected
+            # fraction shows as the histogram falling below the theory curve.
+            w = np.full(len(cat), 1.0 / (cat.n_drawn * np.diff(bins)[0]))
+            ax.hist(cat.z, bins=bins, weights=w, histtype="step", lw=1.5, color=_COLORS[k], label=label)
+        ax.plot(*theory, color="tab:red", lw=1.2, ls="--", label="theory")
+        ax.set_xlabel("z")
+        ax.set_ylabel("P(z)")
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_error_z(panels: dict, lensing: tuple) -> plt.Figure:
+    """Paper Fig. error_z: mean fractional d_L error in 10 z bins, with 2 d_L/rho and lensing.
+
+    `panels` maps a title to ({label: catalog}, z_max of the bins); `lensing` is (z, sigma/d_L).
+    """
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels), 3.8), squeeze=False)
+    for ax, (title, (cats, z_hi)) in zip(axes[0], panels.items(), strict=True):
+        edges = np.linspace(0.0, z_hi, 11)
+        for k, (label, cat) in enumerate(cats.items()):
+            zc, inst = binned_mean(cat.z, cat.sigma_inst / cat.dl, edges)
+            _, s0 = binned_mean(cat.z, cat.sigma_0 / cat.dl, edges)
+            ax.plot(zc, inst, "o-", color=_COLORS[k], label=rf"{label}: $\sigma_{{\Delta d_L}}$")
+            ax.plot(zc, s0, "s--", color=_COLORS[k], ms=3, label=rf"{label}: $2 d_L/\rho$")
+        zl, sl = lensing
+        keep = zl <= z_hi
+        ax.plot(zl[keep], sl[keep], "k-.", label="lensing")
+        ax.set_xlabel("z")
+        ax.set_ylabel(r"$\sigma/d_L$")
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_mock_data(panels: dict, fiducial: dict) -> plt.Figure:
+    """Paper Fig. mock data: d_obs with 1-sigma errors and the binned mean 1-sigma band.
+
+    `panels` maps a title to (catalog, z_max shown); `fiducial` maps the same title to
+    (z, d_L(z)) of the fiducial cosmology.
+    """
+    n = len(panels)
+    cols = 2 if n > 1 else 1
+    rows = (n + 1) // 2
+    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 3.6 * rows), squeeze=False)
+    for ax, (title, (cat, z_hi)) in zip(axes.ravel(), panels.items(), strict=False):
+        keep = cat.z <= z_hi
+        gpc = 1e-3
+        ax.errorbar(
+            cat.z[keep], cat.d_obs[keep] * gpc, yerr=cat.sigma_tot[keep] * gpc,
+            fmt=".", ms=2, lw=0.4, color="tab:blue", alpha=0.6, label="mock data",
+        )  # fmt: skip
+        zf, dlf = fiducial[title]
+        edges = np.linspace(0.0, z_hi, 21)
+        zc, rel = binned_mean(cat.z, cat.sigma_tot / cat.dl, edges)
+        dl_c = np.interp(zc, zf, dlf)
+        ok = np.isfinite(rel)
+        lo, hi = (dl_c * (1 - rel))[ok] * gpc, (dl_c * (1 + rel))[ok] * gpc
+        ax.fill_between(zc[ok], lo, hi, color="tab:orange", alpha=0.35, label=r"mean $1\sigma$")
+        sel = zf <= z_hi
+        ax.plot(zf[sel], dlf[sel] * gpc, "k-", lw=1, label=r"fiducial $\Lambda$CDM")
+        ax.set_xlabel("z")
+        ax.set_ylabel(r"$d_L$ [Gpc]")
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=7)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    return fig
+
+
+def plot_sfr_comparison(cats: dict, theories: dict, z_max: float = 10.0) -> plt.Figure:
+    """Paper Fig. SFR_comparison: detected z of one configuration under several SFRs.
+
+    `cats` maps an SFR label to a catalog, `theories` the same label to (z, P(z)).
+    """
+    fig, ax = plt.subplots(figsize=(5.2, 3.8))
+    bins = np.linspace(0.0, z_max, 41)
+    colors = {"hopkins": "tab:red", "kistler": "tab:blue", "fiducial": "black"}
+    for k, (label, cat) in enumerate(cats.items()):
+        c = colors.get(label.lower().split()[0], _COLORS[k])
+        w = np.full(len(cat), 1.0 / (cat.n_drawn * np.diff(bins)[0]))
+        ax.hist(cat.z, bins=bins, weights=w, histtype="step", color=c, lw=1.4, label=label)
+        ax.plot(*theories[label], color=c, lw=1.0, ls="--")
+    ax.set_xlabel("z")
+    ax.set_ylabel("P(z)")
+    ax.legend(fontsize=8)
+    ax.set_title("detected events (histograms) and theory P(z) (dashed)", fontsize=9)
+    fig.tight_layout()
+    return fig

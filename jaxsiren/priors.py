@@ -17,6 +17,7 @@ d_L-v degeneracy near face-on. Two ways to turn this into an error on d_L:
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jax.scipy.special import log_ndtr
 from jaxtyping import Array, ArrayLike, Float
@@ -47,6 +48,10 @@ class Prior(eqx.Module):
         """A range (lo, hi) of v outside which the prior is negligible."""
         return V_RANGE
 
+    def sample(self, key):
+        """One draw of the true v of a source whose counterpart this prior describes."""
+        raise NotImplementedError
+
 
 class _GaussianV(Prior):
     sigma_v: Float[ArrayLike, ""]
@@ -68,6 +73,11 @@ class _GaussianV(Prior):
         m = self.mean(v_true)
         return m - _WINDOW_SIGMAS * self.sigma_v, m + _WINDOW_SIGMAS * self.sigma_v
 
+    def sample(self, key):
+        # Sources beamed around face-on: v = 1 - |N(0, sigma_v)| (paper Sec. 2.4 with Eq.
+        # vprior; face-off folded onto face-on), kept in the physical range v >= 0.
+        return jnp.clip(1.0 - jnp.abs(self.sigma_v * jax.random.normal(key)), 0.0, 1.0)
+
 
 class FaceOnPrior(_GaussianV):
     r"""$p(v) \propto \exp[-(1 - v)^2/(2\sigma_v^2)]$, centred at face-on (paper Eq. vprior)."""
@@ -79,7 +89,9 @@ class FaceOnPrior(_GaussianV):
 class MeasuredVPrior(_GaussianV):
     r"""$p(v) \propto \exp[-(v - \bar v)^2/(2\sigma_v^2)]$, $\bar v$ the event's true v.
 
-    The GRB measured v with precision sigma_v (paper Sec. 5.1, "varied v-bar").
+    The GRB measured v with precision sigma_v (paper Sec. 5.1, "varied v-bar"). Sources
+    are drawn as for `FaceOnPrior` (the population is the paper's; only the analysis
+    changes).
     """
 
     def mean(self, v_true):
@@ -101,12 +113,21 @@ class JetPrior(Prior):
     def support_v(self, v_true):
         return jnp.cos(jnp.minimum(_WINDOW_SIGMAS * self.sigma_iota, jnp.pi)), 1.0
 
+    def sample(self, key):
+        # iota = |N(0, sigma_iota)| folded onto [0, pi/2] (face-off equivalent to face-on).
+        iota = jnp.abs(self.sigma_iota * jax.random.normal(key))
+        return jnp.abs(jnp.cos(iota))
+
 
 class FlatPrior(Prior):
     """No information from the counterpart: flat in v on the physical range."""
 
     def log_density_iota(self, iota, v_true):
         return jnp.log(jnp.sin(iota))
+
+    def sample(self, key):
+        # Isotropic orientations, face-off folded onto face-on: v uniform in [0, 1].
+        return jax.random.uniform(key)
 
 
 class DistanceError(eqx.Module):

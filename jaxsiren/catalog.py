@@ -1,0 +1,285 @@
+"""Simulated catalogs of detected events with their d_L errors and mock distances (paper Sec. 2.4, 3).
+
+Sources are drawn as a seeded stream (source i from ``fold_in(key, i)``), kept while the
+network SNR exceeds the threshold, until exactly `n_events` are detected; the acceptance
+rate is n_events over the number drawn. Each detected event gets its (d_L, v) Fisher
+matrix, instrumental d_L error, 2 d_L/rho, lensing and total errors, and a mock observed
+distance d_obs ~ N(d_L, sigma_tot). A `Catalog` is a host-side data product (numpy) that
+writes and reads CSV (one row per event, units in the column names) and .npz, atomically.
+"""
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsiren._checks import require_x64
+from jaxsiren.cosmology import Cosmology
+from jaxsiren.fisher import fisher_matrix
+from jaxsiren.network import DEFAULT_CHUNK, Network, snr
+from jaxsiren.population import SOURCE_CHUNK, Population, draw_sources, redshift_table
+from jaxsiren.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
+
+# Column name (with unit) -> field of Catalog, in file order.
+COLUMNS = {
+    "index": "index",
+    "z": "z",
+    "dl_Mpc": "dl",
+    "mc_det_Msun": "mc",
+    "eta": "eta",
+    "theta_rad": "theta",
+    "phi_rad": "phi",
+    "psi_rad": "psi",
+    "v": "v",
+    "tc_s": "tc",
+    "phic_rad": "phic",
+    "snr": "snr",
+    "fisher_dl_dl_per_Mpc2": "fisher_dl_dl",
+    "fisher_dl_v_per_Mpc": "fisher_dl_v",
+    "fisher_v_v": "fisher_v_v",
+    "sigma_inst_Mpc": "sigma_inst",
+    "bias_Mpc": "bias",
+    "sigma_0_Mpc": "sigma_0",
+    "sigma_lens_Mpc": "sigma_lens",
+    "sigma_tot_Mpc": "sigma_tot",
+    "d_obs_Mpc": "d_obs",
+}
+FORMAT = "jaxsiren-catalog-1"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Catalog:
+    """A detected catalog: per-event arrays of shape (N,) and its metadata."""
+
+    index: np.ndarray
+    """Position of the event in the seeded source stream."""
+    z: np.ndarray
+    dl: np.ndarray
+    """True luminosity distance [Mpc]."""
+    mc: np.ndarray
+    """Detector-frame chirp mass [Msun]."""
+    eta: np.ndarray
+    theta: np.ndarray
+    phi: np.ndarray
+    psi: np.ndarray
+    v: np.ndarray
+    tc: np.ndarray
+    phic: np.ndarray
+    snr: np.ndarray
+    fisher_dl_dl: np.ndarray
+    fisher_dl_v: np.ndarray
+    fisher_v_v: np.ndarray
+    sigma_inst: np.ndarray
+    """Instrumental d_L error with the prior [Mpc]."""
+    bias: np.ndarray
+    """Shift of the posterior mean of d_L [Mpc] (recorded, not applied to d_obs)."""
+    sigma_0: np.ndarray
+    """2 d_L/rho [Mpc]."""
+    sigma_lens: np.ndarray
+    sigma_tot: np.ndarray
+    """sqrt(sigma_inst^2 + sigma_lens^2) [Mpc]."""
+    d_obs: np.ndarray
+    """Mock observed distance ~ N(d_L, sigma_tot) [Mpc]."""
+    n_drawn: int
+    """Sources drawn to detect these events."""
+    metadata: dict = dataclasses.field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.z.shape[0])
+
+    @property
+    def acceptance_rate(self) -> float:
+        """Detected over drawn (the paper's "rate of acceptance")."""
+        return len(self) / self.n_drawn
+
+    @property
+    def fisher(self) -> np.ndarray:
+        """(N, 2, 2) Fisher matrices over (d_L [Mpc], v)."""
+        return np.stack(
+            [
+                np.stack([self.fisher_dl_dl, self.fisher_dl_v], -1),
+                np.stack([self.fisher_dl_v, self.fisher_v_v], -1),
+            ],
+            -2,
+        )
+
+    def snr_stats(self) -> tuple[float, float]:
+        """(mean, standard deviation) of the detected SNRs."""
+        return float(np.mean(self.snr)), float(np.std(self.snr))
+
+    def subset(self, idx) -> "Catalog":
+        """The events at `idx` (n_drawn and metadata unchanged)."""
+        arrays = {f: getattr(self, f)[idx] for f in COLUMNS.values()}
+        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata)
+
+
+@eqx.filter_jit
+def _draw(key, index, table, pop, inclination, cosmo):
+    return draw_sources(key, index, table, pop, inclination, cosmo)
+
+
+def simulate_catalog(
+    key,
+    *,
+    network: Network,
+    population: Population,
+    prior: Prior,
+    cosmo: Cosmology,
+    snr_threshold: float,
+    n_events: int = 1000,
+    inclination: Prior | None = None,
+    method: str = "posterior",
+    batch_size: int = 4096,
+    max_draws: int = 10_000_000,
+    metadata: dict | None = None,
+    progress=None,
+) -> Catalog:
+    """Draw sources until exactly `n_events` pass `snr_threshold`; errors and mock data for each.
+
+    `prior` is the counterpart's prior used in the analysis; `inclination` the
+    distribution the true v is drawn from (default: `prior`). The catalog depends on the
+    key only: any `batch_size` (a multiple of 256) gives it bit for bit. `progress`, if given, is called with
+    (n_detected, n_drawn) after every batch.
+    """
+    require_x64("jaxsiren.simulate_catalog")
+    if n_events < 1:
+        raise ValueError(f"n_events must be >= 1, got {n_events}")
+    if batch_size % SOURCE_CHUNK or batch_size % DEFAULT_CHUNK:
+        raise ValueError(
+            f"batch_size must be a multiple of {max(SOURCE_CHUNK, DEFAULT_CHUNK)}, got {batch_size}"
+        )
+    if not snr_threshold > 0:
+        raise ValueError(f"snr_threshold must be > 0, got {snr_threshold}")
+    inclination = prior if inclination is None else inclination
+    key_src, key_obs = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
+    table = redshift_table(cosmo, population)
+    kept, drawn = [], 0
+    n_kept = 0
+    while n_kept < n_events:
+        if drawn >= max_draws:
+            raise RuntimeError(f"only {n_kept} of {n_events} events detected in {drawn} draws (max_draws)")
+        idx = jnp.arange(drawn, drawn + batch_size)
+        src = _draw(key_src, idx, table, population, inclination, cosmo)
+        rho = np.asarray(snr(src.params, network))
+        hit = np.nonzero(rho > snr_threshold)[0]
+        kept.append((np.asarray(idx)[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))
+        n_kept += hit.size
+        drawn += batch_size
+        if progress is not None:
+            progress(min(n_kept, n_events), drawn)
+    index = np.concatenate([k[0] for k in kept])[:n_events]
+    src = jax.tree.map(lambda *xs: np.concatenate(xs)[:n_events], *[k[1] for k in kept])
+    rho = np.concatenate([k[2] for k in kept])[:n_events]
+    n_drawn = int(index[-1]) + 1
+    params = jax.tree.map(jnp.asarray, src.params)
+    fim = fisher_matrix(params, network)
+    err = distance_error(fim, params.dl, params.v, prior, method)
+    s_lens = lensing_error(src.z, params.dl)
+    s_tot = total_error(err.sigma, s_lens)
+    noise = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key_obs, i)))(jnp.asarray(index))
+    fim = np.asarray(fim)
+    return Catalog(
+        index=index,
+        z=np.asarray(src.z),
+        **{
+            f: np.asarray(getattr(src.params, f))
+            for f in ("dl", "mc", "eta", "theta", "phi", "psi", "v", "tc", "phic")
+        },
+        snr=rho,
+        fisher_dl_dl=fim[:, 0, 0],
+        fisher_dl_v=fim[:, 0, 1],
+        fisher_v_v=fim[:, 1, 1],
+        sigma_inst=np.asarray(err.sigma),
+        bias=np.asarray(err.bias),
+        sigma_0=np.asarray(sigma_dl_0(params.dl, rho)),
+        sigma_lens=np.asarray(s_lens),
+        sigma_tot=np.asarray(s_tot),
+        d_obs=np.asarray(params.dl + s_tot * noise),
+        n_drawn=n_drawn,
+        metadata={"format": FORMAT, **(metadata or {})},
+    )
+
+
+def _atomic_write(path: Path, write) -> Path:
+    """Run write(file) on a temporary file beside `path`, then rename it into place."""
+    path = Path(path)
+    if path.exists() and path.is_dir():
+        raise IsADirectoryError(f"{path} is a directory")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def write_catalog(cat: Catalog, path: str | Path) -> Path:
+    """Write `cat` as CSV (``.csv``) or numpy archive (``.npz``), atomically."""
+    path = Path(path)
+    meta = {**cat.metadata, "n_drawn": cat.n_drawn, "n_events": len(cat)}
+    if path.suffix == ".npz":
+        arrays = {name: getattr(cat, field) for name, field in COLUMNS.items()}
+
+        def write(f):
+            np.savez(f, metadata=np.array(json.dumps(meta)), **arrays)
+
+        return _atomic_write(path, write)
+    if path.suffix != ".csv":
+        raise ValueError(f"catalog files end in .csv or .npz, got {path.name!r}")
+    text = io.StringIO()
+    text.write(f"# {json.dumps(meta, sort_keys=True)}\n")
+    w = csv.writer(text, lineterminator="\n")
+    w.writerow(COLUMNS)
+    cols = [getattr(cat, field) for field in COLUMNS.values()]
+    for row in zip(*cols, strict=True):
+        w.writerow([str(int(x)) if i == 0 else repr(float(x)) for i, x in enumerate(row)])
+    return _atomic_write(path, lambda f: f.write(text.getvalue().encode()))
+
+
+def read_catalog(path: str | Path) -> Catalog:
+    """Read a catalog written by `write_catalog` (CSV or .npz); a clear error if malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no catalog file at {path}")
+    try:
+        if path.suffix == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["metadata"]))
+                missing = [c for c in COLUMNS if c not in data]
+                arrays = {} if missing else {field: np.asarray(data[name]) for name, field in COLUMNS.items()}
+        elif path.suffix == ".csv":
+            lines = path.read_text().splitlines()
+            if not lines or not lines[0].startswith("# "):
+                raise ValueError("first line must be the '# {metadata}' header")
+            meta = json.loads(lines[0][2:])
+            rows = list(csv.reader(lines[1:]))
+            header, body = rows[0], rows[1:]
+            missing = [c for c in COLUMNS if c not in header]
+            arrays = {}
+            if not missing:
+                table = np.array(body, dtype=float).reshape(len(body), len(header))
+                arrays = {field: table[:, header.index(name)] for name, field in COLUMNS.items()}
+                arrays["index"] = arrays["index"].astype(np.int64)
+        else:
+            raise ValueError("catalog files end in .csv or .npz")
+    except (ValueError, KeyError, json.JSONDecodeError, IndexError, OSError) as exc:
+        raise ValueError(f"malformed catalog {path}: {exc}") from None
+    if missing:
+        raise ValueError(f"malformed catalog {path}: missing columns {missing}")
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"malformed catalog {path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+    n_drawn = int(meta.pop("n_drawn"))
+    meta.pop("n_events", None)
+    return Catalog(**arrays, n_drawn=n_drawn, metadata=meta)

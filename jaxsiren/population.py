@@ -1,0 +1,236 @@
+r"""The BNS source population: star-formation rates, delayed merger rate, P(z), sampling.
+
+Merger rate (paper Sec. 2.4, following Belgacem et al. 2019): the source-frame rate is the
+star-formation rate convolved with the delay distribution $P_d(t_d) \propto 1/t_d$ on
+$[t_{min}, t_H]$ ($t_{min}$ = 20 Myr, $t_H = 1/H_0$), delays counted in cosmic time:
+$R_m(z) = \int SFR[z_f(t(z) - t_d)] P_d(t_d) dt_d$, formation after the Big Bang only.
+In $u = \ln t_d$ the integrand is smooth: $R_m = \int SFR\, du / \ln(t_H/t_{min})$.
+Observed-frame redshift density: $R_z = R_m/(1+z)\, dV/dz$, normalised on (0, z_max).
+SFRs are in Msun/yr/Mpc^3 (their normalisation cancels in P(z)); times in Gyr.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from jaxsiren._checks import check_range
+from jaxsiren._quadrature import gauss_legendre
+from jaxsiren.constants import SIDEREAL_DAY_S
+from jaxsiren.cosmology import (
+    Cosmology,
+    cosmic_time,
+    differential_comoving_volume,
+    hubble_time,
+    luminosity_distance,
+)
+from jaxsiren.priors import Prior
+from jaxsiren.waveform import SourceParams
+
+
+class SFR(eqx.Module):
+    """A cosmic star-formation-rate model, SFR(z)."""
+
+    def __call__(self, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
+        raise NotImplementedError
+
+
+def _springel_hernquist(z, nu, z_m, a, b):
+    # nu a e^{b(z-zm)}/(a - b + b e^{a(z-zm)}) written without overflow at large z.
+    x = jnp.asarray(z) - z_m
+    return nu * a / ((a - b) * jnp.exp(-b * x) + b * jnp.exp((a - b) * x))
+
+
+class FiducialSFR(SFR):
+    r"""$SFR = \nu\, a e^{b(z-z_m)}/[a - b + b e^{a(z-z_m)}]$ (Springel & Hernquist 2003 form).
+
+    Parameters of Vangioni et al. 2015 (normal mode): nu = 0.178, z_m = 2, a = 2.37,
+    b = 1.8 (paper Eq. SFR, "Fiducial"). With ``pop3=True`` the massive-mode (PopIII)
+    component nu = 0.002, z_m = 11.87, a = 13.8, b = 13.36 is added; those values are
+    quoted from memory of Vangioni 2015 Table 1 (unverified, physics_facts.md 2.1) and
+    change P(z) by less than 1% above z = 5.
+    """
+
+    nu: float = 0.178
+    z_m: float = 2.0
+    a: float = 2.37
+    b: float = 1.8
+    pop3: bool = eqx.field(static=True, default=False)
+
+    def __call__(self, z):
+        sfr = _springel_hernquist(z, self.nu, self.z_m, self.a, self.b)
+        if self.pop3:
+            sfr = sfr + _springel_hernquist(z, 0.002, 11.87, 13.8, 13.36)
+        return sfr
+
+
+class KistlerSFR(SFR):
+    r"""GRB-inferred SFR of Kistler et al. 2013 (paper Sec. 5.2), up to normalisation:
+    $[(1+z)^{a\zeta} + ((1+z)/B)^{b\zeta} + ((1+z)/C)^{c\zeta}]^{1/\zeta}$."""
+
+    a: float = 3.4
+    b: float = -0.3
+    c: float = -2.5
+    B: float = 5160.0
+    C: float = 11.5
+    zeta: float = -10.0
+
+    def __call__(self, z):
+        lz = jnp.log1p(jnp.asarray(z))
+        terms = jnp.stack(
+            [
+                self.a * self.zeta * lz,
+                self.b * self.zeta * (lz - jnp.log(self.B)),
+                self.c * self.zeta * (lz - jnp.log(self.C)),
+            ]
+        )
+        return jnp.exp(jax.scipy.special.logsumexp(terms, axis=0) / self.zeta)
+
+
+class HopkinsSFR(SFR):
+    r"""UV+FIR SFR of Hopkins & Beacom 2006 as in Wang 2013 (paper Sec. 5.2): a broken power law
+    $(1+z)^{3.44}$, $(1+z)^{-0.26}$, $(1+z)^{-7.8}$ with breaks at z = 0.97 and 4.48, made
+    continuous at the breaks (the paper writes each piece only up to proportionality)."""
+
+    slopes: tuple[float, float, float] = (3.44, -0.26, -7.8)
+    breaks: tuple[float, float] = (0.97, 4.48)
+
+    def __call__(self, z):
+        lz = jnp.log1p(jnp.asarray(z))
+        l1, l2 = np.log1p(self.breaks[0]), np.log1p(self.breaks[1])
+        s0, s1, s2 = self.slopes
+        log_sfr = jnp.where(
+            lz < l1,
+            s0 * lz,
+            jnp.where(lz < l2, s0 * l1 + s1 * (lz - l1), s0 * l1 + s1 * (l2 - l1) + s2 * (lz - l2)),
+        )
+        return jnp.exp(log_sfr)
+
+
+SFR_MODELS = {"fiducial": FiducialSFR, "kistler": KistlerSFR, "hopkins": HopkinsSFR}
+
+# Grids of the rate integrals. Delay integral: Gauss-Legendre in ln t_d; z(t) from a table
+# in ln(1+z) up to Z_FORMATION_MAX (the SFRs are < 1e-4 of their peak beyond z = 20).
+N_DELAY_NODES = 256
+Z_FORMATION_MAX = 100.0
+N_TIME_TABLE = 4096
+T_MIN_GYR = 0.02
+
+
+class Population(eqx.Module):
+    """BNS population: SFR, delay distribution, masses and the redshift range."""
+
+    sfr: SFR = FiducialSFR()
+    t_min_gyr: float = T_MIN_GYR
+    """Shortest delay between formation and merger [Gyr] (paper: 20 Myr)."""
+    mass_mean: float = 1.33
+    """Mean of the Gaussian source-frame neutron-star mass [Msun] (Ozel et al. 2012)."""
+    mass_std: float = 0.09
+    """Standard deviation of the neutron-star mass [Msun]."""
+    z_max: float = 10.0
+    """Sources are drawn on (0, z_max) (paper: 10)."""
+
+    def __check_init__(self):
+        check_range("t_min_gyr [Gyr]", self.t_min_gyr, 0.0, 1.0, lo_open=True)
+        check_range("mass_mean [Msun]", self.mass_mean, 0.5, 3.0)
+        check_range("mass_std [Msun]", self.mass_std, 0.0, 1.0)
+        check_range("z_max", self.z_max, 0.0, 20.0, lo_open=True)
+
+
+def _time_table(cosmo: Cosmology):
+    lz = jnp.linspace(0.0, np.log1p(Z_FORMATION_MAX), N_TIME_TABLE)
+    return jnp.log(cosmic_time(cosmo, jnp.expm1(lz))), lz
+
+
+def merger_rate(cosmo: Cosmology, pop: Population, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
+    """Source-frame BNS merger rate R_m(z) in SFR units (P_d normalised on [t_min, t_H])."""
+    z = jnp.asarray(z, dtype=float)
+    log_t_tab, lz_tab = _time_table(cosmo)
+    t_z = cosmic_time(cosmo, z)
+    t_h = hubble_time(cosmo)
+    # Formation no earlier than the Big Bang (and the table's z_max); t(z) < t_H always.
+    t_first = jnp.exp(log_t_tab[-1])
+    u, w = gauss_legendre(
+        jnp.log(pop.t_min_gyr), jnp.log(jnp.maximum(t_z - t_first, pop.t_min_gyr)), N_DELAY_NODES
+    )
+    t_form = t_z[..., None] - jnp.exp(u)
+    # log t decreases along the table: flip it for jnp.interp.
+    z_form = jnp.expm1(jnp.interp(jnp.log(t_form), log_t_tab[::-1], lz_tab[::-1]))
+    return jnp.sum(w * pop.sfr(z_form), axis=-1) / jnp.log(t_h / pop.t_min_gyr)
+
+
+def redshift_density(cosmo: Cosmology, pop: Population, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
+    r"""Unnormalised observed-frame density $R_z = R_m(z)/(1+z)\, dV/dz$ (paper Eq. redshift distribution)."""
+    z = jnp.asarray(z, dtype=float)
+    return merger_rate(cosmo, pop, z) / (1.0 + z) * differential_comoving_volume(cosmo, z)
+
+
+N_Z_GRID = 4001
+SOURCE_CHUNK = 256
+
+
+class RedshiftTable(eqx.Module):
+    """P(z) on a fine grid over (0, z_max) and its CDF, for inverse-CDF sampling."""
+
+    z: Array
+    pdf: Array
+    cdf: Array
+
+
+def redshift_table(cosmo: Cosmology, pop: Population, n: int = N_Z_GRID) -> RedshiftTable:
+    """Normalised P(z) on (0, z_max) (trapezoid on n points) and its cumulative distribution."""
+    z = jnp.linspace(0.0, pop.z_max, n)
+    rz = redshift_density(cosmo, pop, z)
+    cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (rz[1:] + rz[:-1]) * jnp.diff(z))])
+    return RedshiftTable(z=z, pdf=rz / cum[-1], cdf=cum / cum[-1])
+
+
+def source_frame_chirp_mass(m1, m2):
+    """Chirp mass (m1 m2)^(3/5)/(m1 + m2)^(1/5) [Msun]."""
+    return (m1 * m2) ** 0.6 / (m1 + m2) ** 0.2
+
+
+class Sources(eqx.Module):
+    """Drawn sources: their parameters and redshift, index i of the stream."""
+
+    params: SourceParams
+    z: Array
+
+
+def draw_sources(
+    key: Array, index: Array, table: RedshiftTable, pop: Population, inclination: Prior, cosmo: Cosmology
+) -> Sources:
+    """Sources number `index` (int array) of the stream seeded by `key`.
+
+    Each source has its own key ``fold_in(key, i)``, so the same seed gives the same
+    sources whatever the batch they are drawn in (bit for bit when batches start at
+    multiples of SOURCE_CHUNK and hold a multiple of it). Redshift by inverse CDF;
+    source-frame masses N(mass_mean, mass_std) each; isotropic sky; psi in (0, pi); t_c
+    over one sidereal day; phi_c in (0, 2 pi); v from `inclination.sample`.
+    """
+
+    def one(i):
+        k = jax.random.split(jax.random.fold_in(key, i), 9)
+        u = jax.random.uniform(k[0])
+        z = jnp.interp(u, table.cdf, table.z)
+        m1 = pop.mass_mean + pop.mass_std * jax.random.normal(k[1])
+        m2 = pop.mass_mean + pop.mass_std * jax.random.normal(k[2])
+        m1, m2 = jnp.maximum(m1, 0.1), jnp.maximum(m2, 0.1)  # > 10 sigma below the mean
+        params = SourceParams(
+            mc=source_frame_chirp_mass(m1, m2) * (1.0 + z),
+            eta=m1 * m2 / (m1 + m2) ** 2,
+            dl=luminosity_distance(cosmo, z),
+            theta=jnp.arccos(jax.random.uniform(k[3], minval=-1.0, maxval=1.0)),
+            phi=jax.random.uniform(k[4], maxval=2 * jnp.pi),
+            psi=jax.random.uniform(k[5], maxval=jnp.pi),
+            v=inclination.sample(k[6]),
+            tc=jax.random.uniform(k[7], maxval=SIDEREAL_DAY_S),
+            phic=jax.random.uniform(k[8], maxval=2 * jnp.pi),
+        )
+        return Sources(params=params, z=z)
+
+    # Fixed-size chunks: XLA may round the last bit differently for different vector
+    # lengths, so a batch that is a multiple of SOURCE_CHUNK is evaluated chunk by chunk
+    # with one compiled body and gives bit-identical sources for any such batch size.
+    return jax.lax.map(one, jnp.asarray(index), batch_size=SOURCE_CHUNK)
