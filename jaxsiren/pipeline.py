@@ -16,6 +16,13 @@ from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
 from jaxsiren.detectors import et_triangle
 from jaxsiren.fisher import fisher_matrix
+from jaxsiren.inference import (
+    catalog_data,
+    events_for_precision,
+    fisher_sigmas,
+    sample_posterior,
+    subset_errors,
+)
 from jaxsiren.network import network
 from jaxsiren.population import SFR_MODELS, FiducialSFR, Population, redshift_table
 from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior, distance_error, lensing_error
@@ -197,3 +204,62 @@ def markdown_table(rows: list[dict]) -> str:
         cells = [r["configuration"], r["quantity"], f"{r['ours']:.4g}", f"{r['scatter']:.2g}", paper, pull]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
+
+
+# --- Lambda-CDM from the catalogs (paper Sec. 3.3) and the further comparisons (Sec. 5) ---
+
+PAPER_LCDM = {
+    "A": {"sigma_H0_over_H0": 0.0066, "sigma_Om": 0.010, "n_events_for_1pct_H0": 500,
+          "mcmc": {"H0": [68.37, 0.38], "Om": [0.2955, 0.0097]},
+          "mcmc_sigma0": {"H0": [67.93, 0.45], "Om": [0.304, 0.010]}},
+    "B": {"sigma_H0_over_H0": 0.0037, "sigma_Om": 0.006, "n_events_for_1pct_H0": 200,
+          "mcmc": {"H0": [67.74, 0.24], "Om": [0.3096, 0.0065]},
+          "mcmc_sigma0": {"H0": [67.71, 0.43], "Om": [0.311, 0.011]}},
+    "C": {"sigma_H0_over_H0": 0.0076, "sigma_Om": 0.013, "n_events_for_1pct_H0": 600,
+          "mcmc": {"H0": [66.88, 0.53], "Om": [0.329, 0.015]},
+          "mcmc_sigma0": {"H0": [67.72, 0.56], "Om": [0.308, 0.017]}},
+    "D": {"sigma_H0_over_H0": 0.0049, "sigma_Om": 0.010, "n_events_for_1pct_H0": 300,
+          "mcmc": {"H0": [67.21, 0.35], "Om": [0.326, 0.011]},
+          "mcmc_sigma0": {"H0": [67.17, 0.65], "Om": [0.327, 0.020]}},
+}  # fmt: skip
+# (sigma_H0/H0, sigma_Om) of the further comparisons, keyed by preset name.
+PAPER_FURTHER = {
+    "A-measured": (0.0074, 0.011), "B-measured": (0.0037, 0.006),
+    "C-measured": (0.0084, 0.014), "D-measured": (0.0051, 0.010),
+    "B-hopkins": (0.00295, 0.0057), "B-kistler": (0.00349, 0.0064), "B": (0.00367, 0.0064),
+    "B-jet": (0.0034, 0.006), "D-jet": (0.0058, 0.011),
+}  # fmt: skip
+
+
+def fisher_summary(cat: Catalog, cfg: Configuration, errors: str = "total") -> dict:
+    """sigma(H0)/H0 and sigma(Om) of the Lambda-CDM Fisher matrix of all events."""
+    cosmo = cosmology_of(cfg)
+    z, _, sigma = catalog_data(cat, errors)
+    s = np.asarray(fisher_sigmas(cosmo, z, sigma))
+    return {"sigma_H0_over_H0": float(s[0] / cfg.H0), "sigma_Om": float(s[1])}
+
+
+def lcdm_analysis(
+    cat: Catalog, cfg: Configuration, *, n_resample: int = 200, nuts: dict | None = None
+) -> dict:
+    """The paper's Lambda-CDM results for one catalog: Fisher errors, subsets of 100 N events,
+    events needed for 1% on H0 (median and scatter over subset draws), and NUTS posteriors
+    with sigma_tot and with 2 d_L/rho (in quadrature with lensing)."""
+    cosmo = cosmology_of(cfg)
+    key = jax.random.key(cfg.seed + 1000)
+    z, d_obs, sigma = catalog_data(cat, "total")
+    n = len(cat)
+    sizes = tuple(int(round(x)) for x in np.linspace(n / 10, n, 10))
+    subsets = subset_errors(key, cosmo, z, sigma, sizes=sizes, n_resample=n_resample)
+    n1 = events_for_precision(subsets.sizes, subsets.sigmas[..., 0] / cfg.H0)
+    out = {
+        **fisher_summary(cat, cfg),
+        "n_events_for_1pct_H0": float(np.median(n1)),
+        "n_events_for_1pct_H0_scatter": float(np.std(n1)),
+        "subsets": subsets,
+    }
+    for label, errors in (("mcmc", "total"), ("mcmc_sigma0", "sigma0")):
+        zz, dd, ss = catalog_data(cat, errors)
+        out[label] = sample_posterior(jax.random.fold_in(key, len(label)), cosmo, zz, dd, ss, **(nuts or {}))
+    out["fisher_sigma0"] = fisher_summary(cat, cfg, "sigma0")
+    return out

@@ -178,3 +178,92 @@ def plot_sfr_comparison(cats: dict, theories: dict, z_max: float = 10.0) -> plt.
     ax.set_title("detected events (histograms) and theory P(z) (dashed)", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def plot_lcdm_errors(subsets: dict, h0: float, target: float = 0.01) -> plt.Figure:
+    """Paper Fig. lcdm error: sigma(H0)/H0 and sigma(Om) against the number of events.
+
+    `subsets` maps a label to a `jaxsiren.inference.SubsetErrors`; the line is the median
+    over random subsets, the band their 16-84% range, dotted the N^(-1/2) law of the first.
+    """
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.8))
+    for k, (label, sub) in enumerate(subsets.items()):
+        for i, ax in enumerate(axes):
+            vals = sub.sigmas[..., i] / (h0 if i == 0 else 1.0)
+            med = np.median(vals, axis=0)
+            lo, hi = np.percentile(vals, [16, 84], axis=0)
+            ax.plot(sub.sizes, med, "o-", color=_COLORS[k], ms=3, label=label)
+            ax.fill_between(sub.sizes, lo, hi, color=_COLORS[k], alpha=0.15)
+            if k == 0:
+                a = np.exp(np.mean(np.log(med) + 0.5 * np.log(sub.sizes)))
+                n = np.linspace(sub.sizes[0], sub.sizes[-1], 100)
+                ax.plot(n, a / np.sqrt(n), ":", color=_COLORS[k], label=rf"{label}: $\propto N^{{-1/2}}$")
+    axes[0].axhline(target, color="gray", lw=1.0)
+    axes[0].set_ylabel(r"$\sigma(H_0)/H_0$")
+    axes[1].set_ylabel(r"$\sigma(\Omega_m)$")
+    for ax in axes:
+        ax.set_xlabel("number of events")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _contour_levels(h, fractions=(0.393, 0.865)):
+    """Density thresholds enclosing the given 2D mass fractions (1 and 2 sigma)."""
+    flat = np.sort(h.ravel())[::-1]
+    cum = np.cumsum(flat) / flat.sum()
+    return sorted(flat[np.searchsorted(cum, f)] for f in fractions)
+
+
+def plot_posteriors(panels: dict, truth: tuple) -> plt.Figure:
+    """Paper Fig. mcmc: 1 and 2 sigma contours of (H0, Om) with marginals, per configuration.
+
+    `panels` maps a title to {label: Posterior} (e.g. sigma_tot and 2 d_L/rho); `truth` is
+    the fiducial (H0, Om).
+    """
+    n = len(panels)
+    fig, axes = plt.subplots(
+        2, n, figsize=(3.6 * n, 6.2), squeeze=False, gridspec_kw={"height_ratios": [1, 2.2]}
+    )
+    colors = ("tab:red", "tab:blue", "tab:green")
+    for col, (title, posts) in enumerate(panels.items()):
+        ax_m, ax = axes[0, col], axes[1, col]
+        for k, (label, post) in enumerate(posts.items()):
+            s = post.samples.reshape(-1, 2)
+            h, xe, ye = np.histogram2d(s[:, 0], s[:, 1], bins=50)
+            xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
+            ax.contour(
+                xc, yc, h.T, levels=[*_contour_levels(h), h.max() + 1], colors=colors[k], linewidths=1.2
+            )
+            ax_m.hist(s[:, 0], bins=60, density=True, histtype="step", color=colors[k],
+                      label=rf"{label}: $H_0 = {post.mean[0]:.2f} \pm {post.std[0]:.2f}$")  # fmt: skip
+        ax.plot(*truth, "k+", ms=10)
+        ax.set_xlabel(r"$H_0$ [km/s/Mpc]")
+        ax.set_ylabel(r"$\Omega_m$")
+        ax_m.set_title(title, fontsize=10)
+        ax_m.legend(fontsize=6)
+        ax_m.set_yticks([])
+    fig.tight_layout()
+    return fig
+
+
+def plot_error_pairs(pairs: dict, z_hi: float = 5.0, labels=("solid", "dotted")) -> plt.Figure:
+    """Instrumental sigma_dL/d_L in 10 z bins for pairs of catalogs of the same events
+    (paper Figs. error_varied_v and error_v_iota_BD): solid the first, dotted the second.
+
+    `pairs` maps a configuration label to (catalog_solid, catalog_dotted).
+    """
+    fig, ax = plt.subplots(figsize=(5.4, 4.0))
+    edges = np.linspace(0.0, z_hi, 11)
+    for k, (label, (solid, dotted)) in enumerate(pairs.items()):
+        zc, a = binned_mean(solid.z, solid.sigma_inst / solid.dl, edges)
+        _, b = binned_mean(dotted.z, dotted.sigma_inst / dotted.dl, edges)
+        ax.plot(zc, a, "-", color=_COLORS[k], label=f"{label} ({labels[0]})")
+        ax.plot(zc, b, ":", color=_COLORS[k], label=f"{label} ({labels[1]})")
+    ax.set_xlabel("z")
+    ax.set_ylabel(r"$\sigma_{\Delta d_L}/d_L$")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig

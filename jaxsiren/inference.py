@@ -1,0 +1,316 @@
+r"""Cosmology from a catalog of sirens: Fisher forecasts by jacfwd and blackjax NUTS (paper Sec. 3.3).
+
+Data: redshifts z_n (known from the counterpart), mock distances d_obs,n and their errors
+sigma_n. Likelihood $\ln L = -\frac12 \sum_n [(d_{obs,n} - d_L(z_n; p))/\sigma_n]^2$.
+
+* `cosmology_fisher`: $\Gamma_{ij} = \sum_n \partial_i d_L(z_n) \partial_j d_L(z_n)/\sigma_n^2$, the
+  derivatives by ``jax.jacfwd`` of `jaxsiren.cosmology.luminosity_distance` with respect to
+  any fields of the cosmology pytree (H0, Om; w0, wa for `FlatW0WaCDM`).
+* `sample_posterior`: NUTS (blackjax) with Stan's window adaptation, flat priors on a box
+  (default H0 in [20, 150] km/s/Mpc, Om in [0.01, 0.99], w0 in [-3, 1], wa in [-5, 5]),
+  started from the maximum posterior found with optimistix, several chains by vmap, with
+  rank-normalised split R-hat and ESS from blackjax.diagnostics.
+"""
+
+import functools
+import warnings
+
+import blackjax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from blackjax.adaptation.base import get_filter_adapt_info_fn
+
+from jaxsiren._checks import require_x64
+from jaxsiren.catalog import Catalog
+from jaxsiren.constants import C_KM_S
+from jaxsiren.cosmology import Cosmology, luminosity_distance
+from jaxsiren.fisher import invert_fisher
+from jaxsiren.priors import total_error
+
+PRIOR_BOUNDS = {"H0": (20.0, 150.0), "Om": (0.01, 0.99), "w0": (-3.0, 1.0), "wa": (-5.0, 5.0)}
+RHAT_MAX = 1.01
+
+
+def cosmology_values(cosmo: Cosmology, names: tuple[str, ...]) -> jax.Array:
+    return jnp.stack([jnp.asarray(getattr(cosmo, n), dtype=float) for n in names])
+
+
+def with_values(cosmo: Cosmology, names: tuple[str, ...], values) -> Cosmology:
+    return eqx.tree_at(
+        lambda c: tuple(getattr(c, n) for n in names), cosmo, tuple(values[i] for i in range(len(names)))
+    )
+
+
+def _check_names(cosmo, names):
+    names = tuple(names)
+    missing = [n for n in names if not hasattr(cosmo, n)]
+    if missing or not names:
+        raise ValueError(f"parameters {missing or names} are not fields of {type(cosmo).__name__}")
+    return names
+
+
+def cosmology_fisher(cosmo: Cosmology, z, sigma, params=("H0", "Om")) -> jax.Array:
+    """Fisher matrix (k, k) of distance data at redshifts `z` with errors `sigma` [Mpc]."""
+    require_x64("jaxsiren.cosmology_fisher")
+    names = _check_names(cosmo, params)
+    z, sigma = jnp.asarray(z, dtype=float), jnp.asarray(sigma, dtype=float)
+    jac = jax.jacfwd(lambda p: luminosity_distance(with_values(cosmo, names, p), z))(
+        cosmology_values(cosmo, names)
+    )
+    return jnp.einsum("ni,nj,n->ij", jac, jac, 1.0 / sigma**2)
+
+
+def fisher_sigmas(cosmo: Cosmology, z, sigma, params=("H0", "Om")) -> jax.Array:
+    """1-sigma marginal errors from `cosmology_fisher`, in the parameters' units."""
+    inv = invert_fisher(cosmology_fisher(cosmo, z, sigma, params))
+    return jnp.sqrt(jnp.diagonal(inv.cov))
+
+
+class SubsetErrors(eqx.Module):
+    """Errors for random subsets of the catalog (paper Fig. lcdm error)."""
+
+    sizes: np.ndarray
+    """Number of events in each subset, (n_sizes,)."""
+    sigmas: np.ndarray
+    """Marginal errors (n_resample, n_sizes, k); resample 0 is one draw as in the paper."""
+    names: tuple[str, ...] = eqx.field(static=True)
+
+
+def subset_errors(
+    key, cosmo, z, sigma, sizes=tuple(range(100, 1001, 100)), n_resample=200, params=("H0", "Om")
+):
+    """Fisher errors for `n_resample` random subsets of each size (without replacement)."""
+    names = _check_names(cosmo, params)
+    z, sigma = jnp.asarray(z, dtype=float), jnp.asarray(sigma, dtype=float)
+    if max(sizes) > z.shape[0]:
+        raise ValueError(f"subset sizes up to {max(sizes)} but the catalog has {z.shape[0]} events")
+    jac = jax.jacfwd(lambda p: luminosity_distance(with_values(cosmo, names, p), z))(
+        cosmology_values(cosmo, names)
+    )
+    contrib = jnp.einsum("ni,nj,n->nij", jac, jac, 1.0 / sigma**2)  # per-event Fisher terms
+
+    def one(k):
+        perm = jax.random.permutation(k, z.shape[0])
+        # A subset of size N is the first N of a permutation: the Fisher matrix of a
+        # subset is a sum of per-event terms, so a cumulative sum gives every size.
+        cum = jnp.cumsum(contrib[perm], axis=0)[jnp.asarray(sizes) - 1]
+        return jnp.sqrt(jnp.diagonal(invert_fisher(cum).cov, axis1=-2, axis2=-1))
+
+    sig = jax.vmap(one)(jax.random.split(key, n_resample))
+    return SubsetErrors(sizes=np.asarray(sizes), sigmas=np.asarray(sig), names=names)
+
+
+def events_for_precision(sizes, rel_sigma, target=0.01):
+    """Events needed for a relative error `target` from sigma ∝ N^(-1/2) fitted to (sizes, rel_sigma).
+
+    `rel_sigma` may carry leading resample axes; returns the same leading shape.
+    """
+    sizes = np.asarray(sizes, dtype=float)
+    log_a = np.mean(np.log(np.asarray(rel_sigma)) + 0.5 * np.log(sizes), axis=-1)
+    return np.exp(2.0 * log_a) / target**2
+
+
+# --- NUTS ---------------------------------------------------------------------------------
+
+
+class Posterior(eqx.Module):
+    """Chains and summaries of `sample_posterior`."""
+
+    names: tuple[str, ...] = eqx.field(static=True)
+    samples: np.ndarray
+    """(n_chains, n_samples, k)."""
+    mean: np.ndarray
+    std: np.ndarray
+    interval68: np.ndarray
+    """(k, 2): 16th and 84th percentiles."""
+    rhat: np.ndarray
+    ess: np.ndarray
+    divergences: int
+    map_estimate: np.ndarray
+    converged: bool
+    """False if any R-hat exceeds RHAT_MAX: then the summaries must not be reported."""
+
+    def to_arviz_dict(self) -> dict:
+        """{"posterior": {name: (chain, draw)}} as accepted by ``arviz.from_dict``."""
+        return {"posterior": {n: self.samples[..., i] for i, n in enumerate(self.names)}}
+
+
+def distance_model(z):
+    """A fast flat-cosmology d_L(z_n) for fixed redshifts: Gauss-Legendre between sorted z.
+
+    Returns f(cosmo) -> d_L at `z` [Mpc]. The comoving integral is accumulated over the
+    intervals between consecutive sorted redshifts with 8 nodes each (N * 8 evaluations
+    of E(z) instead of N * 32); exact to ~1e-12 relative (tests/test_inference.py).
+    """
+    z = np.asarray(z, dtype=float)
+    order = np.argsort(z)
+    zs = z[order]
+    edges = np.concatenate([[0.0], zs])
+    x, w = np.polynomial.legendre.leggauss(8)
+    a, b = edges[:-1, None], edges[1:, None]
+    nodes = jnp.asarray(a + (b - a) * (x + 1) / 2)
+    weights = jnp.asarray((b - a) / 2 * w)
+    inverse = jnp.asarray(np.argsort(order))
+    zj = jnp.asarray(z)
+
+    def dl(cosmo):
+        chi = jnp.cumsum(jnp.sum(weights / cosmo.efunc(nodes), axis=-1))
+        return (1.0 + zj) * (C_KM_S / cosmo.H0) * chi[inverse]
+
+    return dl
+
+
+def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma):
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    inside = jnp.all((values > lo) & (values < hi))
+    safe = jnp.clip(values, lo, hi)  # finite gradients outside; the -inf rejects the point
+    r = (d_obs - dl_fn(with_values(cosmo, names, safe))) / sigma
+    return jnp.where(inside, -0.5 * jnp.sum(r**2), -jnp.inf)
+
+
+@functools.partial(
+    jax.jit, static_argnames=("names", "n_chains", "n_warmup", "n_samples", "dl_fn", "vectorized")
+)
+def _run_nuts(key, cosmo, bounds, d_obs, sigma, *, names, n_chains, n_warmup, n_samples, dl_fn, vectorized):
+    logdensity = functools.partial(
+        _log_posterior, cosmo=cosmo, names=names, bounds=bounds, dl_fn=dl_fn, d_obs=d_obs, sigma=sigma
+    )
+    x0 = cosmology_values(cosmo, names)
+    solver = optx.BFGS(rtol=1e-10, atol=1e-10)
+    sol = optx.minimise(lambda x, _: -logdensity(x), solver, x0, max_steps=500, throw=False)
+    x_map = jnp.where(jnp.isfinite(logdensity(sol.value)), sol.value, x0)
+    warmup = blackjax.window_adaptation(
+        blackjax.nuts,
+        logdensity,
+        is_mass_matrix_diagonal=False,
+        adaptation_info_fn=get_filter_adapt_info_fn(),
+    )
+
+    def run_chain(k, start):
+        k_warm, k_samp = jax.random.split(k)
+        (state, params), _ = warmup.run(k_warm, start, num_steps=n_warmup)
+        nuts = blackjax.nuts(logdensity, **params)
+
+        def step(st, kk):
+            st, info = nuts.step(kk, st)
+            return st, (st.position, info.is_divergent)
+
+        _, (pos, div) = jax.lax.scan(step, state, jax.random.split(k_samp, n_samples))
+        return pos, div
+
+    k_init, k_chains = jax.random.split(key)
+    # Starts spread around the maximum posterior by 1e-3 of each value.
+    starts = x_map * (1.0 + 1e-3 * jax.random.normal(k_init, (n_chains, x0.shape[0])))
+    keys = jax.random.split(k_chains, n_chains)
+    if vectorized:
+        pos, div = jax.vmap(run_chain)(keys, starts)
+    else:
+        pos, div = jax.lax.map(lambda a: run_chain(*a), (keys, starts))
+    return pos, div, x_map
+
+
+def sample_posterior(
+    key,
+    cosmo: Cosmology,
+    z,
+    d_obs,
+    sigma,
+    params=("H0", "Om"),
+    *,
+    bounds: dict | None = None,
+    n_chains: int = 4,
+    n_warmup: int = 1000,
+    n_samples: int = 2000,
+    chain_method: str = "sequential",
+) -> Posterior:
+    """NUTS posterior of `params` of `cosmo` (its other fields fixed) given distance data.
+
+    `cosmo` sets the fiducial values (the optimiser's start) and the fixed parameters.
+    Flat priors on `bounds` (default `PRIOR_BOUNDS`). `chain_method` is "sequential"
+    (lax.map, the default: 2.6x faster on this CPU, benchmarks/README.md) or "vectorized"
+    (vmap, chains in lock-step: each step costs the longest trajectory; for accelerators).
+    Warns and sets ``converged=False`` if any R-hat > 1.01.
+    """
+    require_x64("jaxsiren.sample_posterior")
+    names = _check_names(cosmo, params)
+    if chain_method not in ("vectorized", "sequential"):
+        raise ValueError(f"chain_method must be 'vectorized' or 'sequential', got {chain_method!r}")
+    if n_chains < 2:
+        raise ValueError("R-hat needs n_chains >= 2")
+    box = {**PRIOR_BOUNDS, **(bounds or {})}
+    bounds_arr = jnp.asarray([box[n] for n in names], dtype=float)
+    dl_fn = _DistanceModelCache.get(np.asarray(z, dtype=float))
+    pos, div, x_map = _run_nuts(
+        key,
+        cosmo,
+        bounds_arr,
+        jnp.asarray(d_obs, dtype=float),
+        jnp.asarray(sigma, dtype=float),
+        names=names,
+        n_chains=int(n_chains),
+        n_warmup=int(n_warmup),
+        n_samples=int(n_samples),
+        dl_fn=dl_fn,
+        vectorized=chain_method == "vectorized",
+    )
+    rhat = np.asarray(blackjax.rhat(pos, chain_axis=0, sample_axis=1))
+    ess = np.asarray(blackjax.ess(pos, chain_axis=0, sample_axis=1))
+    flat = np.asarray(pos).reshape(-1, len(names))
+    converged = bool(np.all(rhat <= RHAT_MAX))
+    if not converged:
+        warnings.warn(
+            f"NUTS did not converge: R-hat {dict(zip(names, np.round(rhat, 4), strict=True))} > {RHAT_MAX}; "
+            "do not report these summaries (Posterior.converged is False)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return Posterior(
+        names=names,
+        samples=np.asarray(pos),
+        mean=flat.mean(0),
+        std=flat.std(0),
+        interval68=np.percentile(flat, [16, 84], axis=0).T,
+        rhat=rhat,
+        ess=ess,
+        divergences=int(np.sum(div)),
+        map_estimate=np.asarray(x_map),
+        converged=converged,
+    )
+
+
+class _DistanceModelCache:
+    """One `distance_model` per set of redshifts, so a jitted sampler is reused, not rebuilt."""
+
+    _models: dict = {}
+
+    @classmethod
+    def get(cls, z: np.ndarray):
+        k = (z.shape, z.tobytes())
+        if k not in cls._models:
+            if len(cls._models) > 32:
+                cls._models.clear()
+            cls._models[k] = distance_model(z)
+        return cls._models[k]
+
+
+# --- Data from a catalog --------------------------------------------------------------------
+
+
+def catalog_data(cat: Catalog, errors: str = "total"):
+    """(z, d_obs, sigma) [Mpc] of a catalog for the cosmology fits.
+
+    ``errors="total"``: the catalog's own mock distances and sigma_tot (instrumental with
+    the prior, and lensing). ``errors="sigma0"``: the paper's comparison case, 2 d_L/rho in
+    quadrature with lensing; the mock distances are redrawn with the same standard-normal
+    deviates scaled to that error, so both cases share one noise realisation.
+    """
+    if errors == "total":
+        return cat.z, cat.d_obs, cat.sigma_tot
+    if errors == "sigma0":
+        deviate = (cat.d_obs - cat.dl) / cat.sigma_tot
+        s0 = np.asarray(total_error(cat.sigma_0, cat.sigma_lens))
+        return cat.z, cat.dl + s0 * deviate, s0
+    raise ValueError(f"errors must be 'total' or 'sigma0', got {errors!r}")

@@ -1,0 +1,96 @@
+import importlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsiren as js
+
+inference = importlib.import_module("jaxsiren.inference")
+
+TRUE = js.FlatLambdaCDM(H0=67.8, Om=0.308)
+
+
+def synthetic(seed, n=300, frac=0.05):
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(0.05, 3.0, n)
+    dl = np.asarray(js.luminosity_distance(TRUE, z))
+    sigma = frac * dl
+    return z, dl + sigma * rng.normal(size=n), sigma
+
+
+def test_fisher_derivatives():
+    z, _, sigma = synthetic(0)
+    fim = inference.cosmology_fisher(TRUE, z, sigma)
+    dl = np.asarray(js.luminosity_distance(TRUE, z))
+    # d d_L/d H0 = -d_L/H0 exactly (d_L is proportional to 1/H0).
+    assert float(fim[0, 0]) == pytest.approx(np.sum((dl / 67.8) ** 2 / sigma**2), rel=1e-12)
+    # d d_L/d Om against central finite differences (step 1e-6: error ~1e-12 relative).
+    h = 1e-6
+    up = np.asarray(js.luminosity_distance(js.FlatLambdaCDM(67.8, 0.308 + h), z))
+    dn = np.asarray(js.luminosity_distance(js.FlatLambdaCDM(67.8, 0.308 - h), z))
+    d_om = (up - dn) / (2 * h)
+    assert float(fim[1, 1]) == pytest.approx(np.sum(d_om**2 / sigma**2), rel=1e-8)
+    assert float(fim[0, 1]) == pytest.approx(np.sum(-dl / 67.8 * d_om / sigma**2), rel=1e-8)
+
+
+def test_w0wa_fisher_and_subsets():
+    z, _, sigma = synthetic(1)
+    w = js.FlatW0WaCDM(H0=67.8, Om=0.308, w0=-1.0, wa=0.0)
+    f4 = inference.cosmology_fisher(w, z, sigma, params=("H0", "Om", "w0", "wa"))
+    f2 = inference.cosmology_fisher(TRUE, z, sigma)
+    np.testing.assert_allclose(f4[:2, :2], f2, rtol=1e-12)
+    assert f4.shape == (4, 4)
+    assert bool(jnp.all(jnp.isfinite(inference.fisher_sigmas(w, z, sigma, ("H0", "Om", "w0")))))
+    sub = inference.subset_errors(jax.random.key(0), TRUE, z, sigma, sizes=(100, 200, 300), n_resample=8)
+    # The full set is every permutation's last subset: all resamples agree there.
+    full = np.asarray(inference.fisher_sigmas(TRUE, z, sigma))
+    np.testing.assert_allclose(sub.sigmas[:, -1], np.broadcast_to(full, (8, 2)), rtol=1e-10)
+    # sigma ∝ N^(-1/2) exactly for sigma = a/sqrt(N):
+    n = inference.events_for_precision([100, 400], np.array([0.02, 0.01]))
+    assert float(n) == pytest.approx(400.0, rel=1e-12)
+    with pytest.raises(ValueError, match="not fields"):
+        inference.cosmology_fisher(TRUE, z, sigma, params=("w0",))
+
+
+def test_fast_distance_model():
+    z = np.random.default_rng(2).uniform(0.001, 8.0, 500)
+    model = inference.distance_model(z)
+    for c in (TRUE, js.FlatLambdaCDM(72.0, 0.2), js.FlatW0WaCDM(67.0, 0.3, -0.8, 0.4)):
+        np.testing.assert_allclose(model(c), js.luminosity_distance(c, z), rtol=1e-11)
+
+
+@pytest.fixture(scope="module")
+def posteriors():
+    # Four synthetic data sets share one compiled sampler (same shapes).
+    out = []
+    for seed in range(4):
+        z, d, s = synthetic(10 + seed)
+        post = inference.sample_posterior(jax.random.key(seed), TRUE, z, d, s, n_warmup=400, n_samples=800)
+        out.append((post, inference.fisher_sigmas(TRUE, z, s)))
+    return out
+
+
+def test_nuts_recovers_truth_and_matches_fisher(posteriors):
+    pulls = []
+    for post, fisher_sig in posteriors:
+        assert post.converged and post.divergences == 0
+        assert post.samples.shape == (4, 800, 2)
+        # The NUTS width equals the Fisher error (linear model, Gaussian noise) to 10%:
+        # 3200 draws with ESS > 1000 estimate a standard deviation to ~3%.
+        np.testing.assert_allclose(post.std, fisher_sig, rtol=0.1)
+        pulls.append((post.mean - np.array([67.8, 0.308])) / post.std)
+        lo, hi = post.interval68.T
+        assert np.all(lo < post.mean) and np.all(post.mean < hi)
+    # Coverage: all 8 pulls within 3 sigma (a correct sampler fails this 2% of the time).
+    assert np.max(np.abs(pulls)) < 3.0
+    d = posteriors[0][0].to_arviz_dict()
+    assert d["posterior"]["H0"].shape == (4, 800)
+
+
+def test_unconverged_chains_are_flagged():
+    z, d, s = synthetic(20)
+    with pytest.warns(RuntimeWarning, match="did not converge"):
+        post = inference.sample_posterior(jax.random.key(0), TRUE, z, d, s, n_warmup=3, n_samples=20)
+    assert not post.converged
