@@ -13,9 +13,18 @@ from jaxtyping import Array
 
 from jaxsiren.catalog import Catalog, simulate_catalog
 from jaxsiren.config import Configuration
-from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
+from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
 from jaxsiren.detectors import et_triangle
 from jaxsiren.fisher import fisher_matrix
+from jaxsiren.gp import (
+    departure_redshift,
+    depth_of_precision,
+    fit_gp,
+    hubble_direct,
+    hubble_from_distances,
+    load_ohd,
+    reconstruct,
+)
 from jaxsiren.inference import (
     catalog_data,
     events_for_precision,
@@ -263,3 +272,39 @@ def lcdm_analysis(
         out[label] = sample_posterior(jax.random.fold_in(key, len(label)), cosmo, zz, dd, ss, **(nuts or {}))
     out["fisher_sigma0"] = fisher_summary(cat, cfg, "sigma0")
     return out
+
+
+# --- H(z) by Gaussian processes (paper Sec. 3.4) ------------------------------------------
+
+PAPER_GP = {
+    "A": {"gp_z_10pct": 3.12},
+    "B": {"gp_z_10pct": 3.34},
+    "C": {"gp_z_10pct": 2.37, "gp_z_departure": 1.90},
+    "D": {"gp_z_10pct": 2.53, "gp_z_departure": 2.15},
+}
+N_GP_GRID = 200
+
+
+def gp_analysis(cat: Catalog, cfg: Configuration, *, n_starts: int = 4) -> dict:
+    """GP reconstruction of d_L, d_L' and H(z) from a catalog, the 10% depth and the
+    redshift beyond which the fiducial Lambda-CDM stays outside the 1-sigma band."""
+    fit = fit_gp(cat.z, cat.d_obs, cat.sigma_tot, n_starts=n_starts)
+    zg = jnp.linspace(0.0, float(np.max(cat.z)), N_GP_GRID)
+    rec = reconstruct(fit, zg)
+    h = hubble_from_distances(rec)
+    model = hubble_parameter(cosmology_of(cfg), zg)
+    return {
+        "fit": fit,
+        "hubble": h,
+        "model": np.asarray(model),
+        "gp_z_10pct": depth_of_precision(h),
+        "gp_z_departure": departure_redshift(h, model),
+    }
+
+
+def ohd_analysis(z_max: float = 2.5) -> dict:
+    """The OHD compilation reconstructed directly with the same GP (no derivative)."""
+    z, hz, sig = load_ohd()
+    fit = fit_gp(z, hz, sig)
+    rec = reconstruct(fit, jnp.linspace(0.0, z_max, N_GP_GRID), derivative=False)
+    return {"data": (z, hz, sig), "fit": fit, "hubble": hubble_direct(rec)}

@@ -267,3 +267,56 @@ def plot_error_pairs(pairs: dict, z_hi: float = 5.0, labels=("solid", "dotted"))
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def plot_gp_panels(panels: dict) -> plt.Figure:
+    """Paper Fig. GP: reconstructed H(z) with 1 and 2 sigma bands, the fiducial model and
+    its +-10% range. `panels` maps a title to (HubbleReconstruction, model H on its grid)."""
+    n = len(panels)
+    cols = 2 if n > 1 else 1
+    rows = (n + 1) // 2
+    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 3.6 * rows), squeeze=False)
+    for ax, (title, (h, model)) in zip(axes.ravel(), panels.items(), strict=False):
+        z, hz, s = np.asarray(h.z), np.asarray(h.H), np.asarray(h.sigma)
+        ax.fill_between(z, hz - 2 * s, hz + 2 * s, color="tab:orange", alpha=0.25, label=r"$2\sigma$")
+        ax.fill_between(z, hz - s, hz + s, color="tab:orange", alpha=0.5, label=r"$1\sigma$")
+        ax.plot(z, hz, color="tab:red", lw=1, label="GP mean")
+        ax.plot(z, model, color="tab:blue", lw=1.2, label=r"fiducial $\Lambda$CDM")
+        ax.plot(z, 1.1 * model, "k--", lw=0.7, label=r"$\pm 10\%$")
+        ax.plot(z, 0.9 * model, "k--", lw=0.7)
+        ax.set_xlabel("z")
+        ax.set_ylabel(r"$H(z)$ [km/s/Mpc]")
+        ax.set_title(title, fontsize=10)
+        ax.set_ylim(0, 2.0 * float(np.max(model)))
+        ax.legend(fontsize=7, loc="upper left")
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    return fig
+
+
+def plot_gw_vs_ohd(gw: dict, ohd_data: tuple, ohd: object) -> plt.Figure:
+    """Paper Fig. GWvsOHD: OHD with error bars and the reconstructed H(z) means (top); the
+    fractional errors sigma_H/H of every reconstruction (bottom). `gw` maps a label to a
+    HubbleReconstruction; `ohd` is the OHD one."""
+    fig, (top, bottom) = plt.subplots(
+        2, 1, figsize=(5.4, 6.0), sharex=True, gridspec_kw={"height_ratios": [1.3, 1]}
+    )
+    z, hz, s = ohd_data
+    top.errorbar(z, hz, yerr=s, fmt="o", ms=3, color="gray", lw=0.8, label="OHD (Yu+2018)")
+    z_hi = float(np.max(np.asarray(ohd.z)))
+    curves = {**gw, "OHD": ohd}
+    for k, (label, h) in enumerate(curves.items()):
+        zz, hh, ss = np.asarray(h.z), np.asarray(h.H), np.asarray(h.sigma)
+        keep = zz <= z_hi
+        color = "black" if label == "OHD" else _COLORS[k]
+        top.plot(zz[keep], hh[keep], color=color, lw=1.2, label=label)
+        bottom.plot(zz[keep], (ss / hh)[keep], color=color, lw=1.2, label=label)
+    top.set_ylabel(r"$H(z)$ [km/s/Mpc]")
+    top.legend(fontsize=7)
+    bottom.set_yscale("log")
+    bottom.set_xlabel("z")
+    bottom.set_ylabel(r"$\sigma_H/H$")
+    bottom.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    return fig

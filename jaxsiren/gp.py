@@ -1,0 +1,285 @@
+r"""Model-independent H(z) from Gaussian-process reconstructions (paper Sec. 3.4, as GaPP).
+
+A zero-mean GP (mean function optional) with a squared-exponential kernel (others
+selectable) is trained on $(z_n, d_{obs,n})$ with heteroscedastic noise $\sigma_n$ by
+maximising the log marginal likelihood over $(\ln\sigma_f, \ln\ell)$ with optimistix, from
+several starts. $d_L$ and $d_L'$ are predicted jointly: the kernel's derivatives come from
+JAX autodiff (`DerivativeKernel`), so cov(d_L, d_L') at each z is part of the prediction.
+Then $H = c(1+z)^2/[(1+z) d_L' - d_L]$ (flat FRW) with its error propagated through the
+joint covariance (``jax.jacfwd``) or by sampling the joint posterior. Observational H(z)
+data are reconstructed with the same GP directly (no derivative).
+
+Seikel, Clarkson & Smith 2012 (JCAP 06, 036), GaPP; units: z, Mpc, km/s/Mpc.
+"""
+
+from importlib import resources
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import tinygp
+
+from jaxsiren._checks import require_x64
+from jaxsiren.constants import C_KM_S
+
+KERNELS = {
+    "squared_exponential": tinygp.kernels.ExpSquared,
+    "matern52": tinygp.kernels.Matern52,
+    "matern32": tinygp.kernels.Matern32,
+    "rational_quadratic": lambda scale: tinygp.kernels.RationalQuadratic(scale=scale, alpha=1.0),
+}
+
+
+class DerivativeKernel(tinygp.kernels.Kernel):
+    """Joint kernel of f and f' (Rasmussen & Williams 2006, sec. 9.4) from a base kernel.
+
+    Inputs are pairs (z, is_derivative); `evaluate` sees one pair of points and returns
+    k, dk/dz2, dk/dz1 or d2k/dz1dz2, all by jax.grad of the base kernel.
+    """
+
+    kernel: tinygp.kernels.Kernel
+
+    def evaluate(self, X1, X2):
+        x1, d1 = X1
+        x2, d2 = X2
+        k = self.kernel.evaluate
+        dk1 = jax.grad(k, argnums=0)
+        dk2 = jax.grad(k, argnums=1)
+        d2k = jax.grad(dk1, argnums=1)
+        return jnp.where(d1, jnp.where(d2, d2k(x1, x2), dk1(x1, x2)), jnp.where(d2, dk2(x1, x2), k(x1, x2)))
+
+
+class GPFit(eqx.Module):
+    """A trained GP: data (in scaled units), hyperparameters and the training report."""
+
+    z: jax.Array
+    y: jax.Array
+    """Data divided by `scale`."""
+    sigma: jax.Array
+    scale: float
+    """Unit of the data (their largest absolute value): keeps sigma_f O(1)."""
+    log_amp: jax.Array
+    log_scale: jax.Array
+    starts: np.ndarray
+    """(n_starts, 3): initial (ln sigma_f, ln l) and the reached -ln L of every start."""
+    kernel: str = eqx.field(static=True)
+    mean: object = eqx.field(static=True, default=None)
+    """Mean function of z in data units (or None: zero mean, as GaPP)."""
+
+    @property
+    def amplitude(self) -> float:
+        """sigma_f in data units."""
+        return float(jnp.exp(self.log_amp)) * self.scale
+
+    @property
+    def length_scale(self) -> float:
+        return float(jnp.exp(self.log_scale))
+
+
+def _build(log_amp, log_scale, z, sigma, kernel, derivative):
+    base = jnp.exp(2.0 * log_amp) * KERNELS[kernel](scale=jnp.exp(log_scale))
+    if derivative:
+        return tinygp.GaussianProcess(DerivativeKernel(base), (z, jnp.zeros(z.shape, bool)), diag=sigma**2)
+    return tinygp.GaussianProcess(base, z, diag=sigma**2)
+
+
+def _residual(fit_or_z, y, mean, scale):
+    return y if mean is None else y - mean(fit_or_z) / scale
+
+
+@eqx.filter_jit
+def _train(z, y, sigma, init, kernel):
+    def nll(p, _):
+        return -_build(p[0], p[1], z, sigma, kernel, False).log_probability(y)
+
+    sol = optx.minimise(nll, optx.BFGS(rtol=1e-9, atol=1e-9), init, max_steps=400, throw=False)
+    return sol.value, nll(sol.value, None)
+
+
+def fit_gp(z, y, sigma, *, kernel: str = "squared_exponential", mean=None, n_starts: int = 4) -> GPFit:
+    """Train a GP on data y(z) with 1-sigma errors `sigma` (any units; e.g. d_L in Mpc).
+
+    Starts: GaPP's guess (sigma_f = (max y - min y)/2, l = (max z - min z)/2) and
+    `n_starts - 1` others spread by factors of 3 in l and 2 in sigma_f; the best optimum
+    is kept and all are reported in `starts`.
+    """
+    require_x64("jaxsiren.fit_gp")
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
+    z, y, sigma = (jnp.asarray(a, dtype=float) for a in (z, y, sigma))
+    if not (z.shape == y.shape == sigma.shape and z.ndim == 1 and z.size >= 3):
+        raise ValueError(
+            f"z, y and sigma must be 1-D of one length >= 3, got {z.shape}, {y.shape}, {sigma.shape}"
+        )
+    if not bool(jnp.all(sigma > 0)):
+        raise ValueError("sigma must be > 0 for every datum")
+    scale = float(jnp.max(jnp.abs(y)))
+    ys = _residual(z, y, mean, 1.0) / scale
+    ss = sigma / scale
+    guess = np.array(
+        [np.log((float(ys.max()) - float(ys.min())) / 2), np.log((float(z.max()) - float(z.min())) / 2)]
+    )
+    factors = [(0.0, 0.0), (np.log(2.0), np.log(3.0)), (-np.log(2.0), -np.log(3.0)), (0.0, np.log(9.0))]
+    rows = []
+    for da, dl in (factors * (1 + n_starts // 4))[:n_starts]:
+        init = jnp.asarray(guess + np.array([da, dl]))
+        value, nll = _train(z, ys, ss, init, kernel)
+        rows.append([float(init[0]), float(init[1]), float(nll), float(value[0]), float(value[1])])
+    rows = np.array(rows)
+    ok = np.isfinite(rows[:, 2])
+    if not ok.any():
+        raise RuntimeError("GP training failed from every start (non-finite likelihood)")
+    best = rows[np.nanargmin(np.where(ok, rows[:, 2], np.inf))]
+    return GPFit(
+        z=z, y=ys, sigma=ss, scale=scale, log_amp=jnp.asarray(best[3]), log_scale=jnp.asarray(best[4]),
+        starts=rows[:, :3], kernel=kernel, mean=mean,
+    )  # fmt: skip
+
+
+class Reconstruction(eqx.Module):
+    """Joint posterior of f and f' on a grid: means and the (2M, 2M) covariance [f..., f'...]."""
+
+    z: jax.Array
+    f: jax.Array
+    df: jax.Array
+    cov: jax.Array
+
+    @property
+    def sigma_f(self):
+        m = self.z.shape[0]
+        return jnp.sqrt(jnp.diag(self.cov)[:m])
+
+    @property
+    def sigma_df(self):
+        m = self.z.shape[0]
+        return jnp.sqrt(jnp.diag(self.cov)[m:])
+
+    @property
+    def cov_f_df(self):
+        """cov(f(z), f'(z)) at each grid point."""
+        m = self.z.shape[0]
+        return jnp.diag(self.cov[:m, m:])
+
+
+def reconstruct(fit: GPFit, z_grid, derivative: bool = True) -> Reconstruction:
+    """Predict f (and f') on `z_grid` in the data's units, with the joint covariance."""
+    zg = jnp.asarray(z_grid, dtype=float)
+    m = zg.shape[0]
+    gp = _build(fit.log_amp, fit.log_scale, fit.z, fit.sigma, fit.kernel, True)
+    if derivative:
+        x_test = (jnp.concatenate([zg, zg]), jnp.concatenate([jnp.zeros(m, bool), jnp.ones(m, bool)]))
+    else:
+        x_test = (zg, jnp.zeros(m, bool))
+    # A tiny predictive diagonal (tinygp's default is sqrt(eps) ~ 1.5e-8, white noise that
+    # would swamp finite differences of posterior draws); 1e-12 keeps the matrix PD.
+    cond = gp.condition(fit.y, x_test, diag=1e-12 * jnp.exp(2 * fit.log_amp)).gp
+    mu, cov = cond.loc, cond.covariance
+    if not derivative:
+        mu = jnp.concatenate([mu, jnp.zeros(m)])
+        cov = jax.scipy.linalg.block_diag(cov, jnp.zeros((m, m)))
+    mu, cov = mu * fit.scale, cov * fit.scale**2
+    if fit.mean is not None:
+        mean_f = fit.mean(zg)
+        mean_df = jax.vmap(jax.grad(lambda x: fit.mean(x)))(zg)
+        mu = mu + jnp.concatenate([mean_f, mean_df])
+    return Reconstruction(z=zg, f=mu[:m], df=mu[m:], cov=cov)
+
+
+def _hubble(stacked, z):
+    m = z.shape[0]
+    dl, ddl = stacked[:m], stacked[m:]
+    return C_KM_S * (1 + z) ** 2 / ((1 + z) * ddl - dl)
+
+
+class HubbleReconstruction(eqx.Module):
+    z: jax.Array
+    H: jax.Array
+    """H(z) [km/s/Mpc]."""
+    sigma: jax.Array
+    """1-sigma error propagated linearly through the joint (d_L, d_L') covariance."""
+    cov: jax.Array
+    """(M, M) covariance of H across the grid."""
+
+
+def hubble_from_distances(rec: Reconstruction) -> HubbleReconstruction:
+    """H(z) = c(1+z)^2/((1+z) d_L' - d_L) with linear error propagation (jacfwd), d_L in Mpc."""
+    stacked = jnp.concatenate([rec.f, rec.df])
+    jac = jax.jacfwd(_hubble)(stacked, rec.z)
+    cov = jac @ rec.cov @ jac.T
+    return HubbleReconstruction(z=rec.z, H=_hubble(stacked, rec.z), sigma=jnp.sqrt(jnp.diag(cov)), cov=cov)
+
+
+def hubble_by_sampling(key, rec: Reconstruction, n_samples: int = 4000):
+    """Mean and standard deviation of H(z) over draws of the joint (d_L, d_L') posterior."""
+    m = rec.z.shape[0]
+    chol = jnp.linalg.cholesky(rec.cov + 1e-12 * jnp.max(jnp.diag(rec.cov)) * jnp.eye(2 * m))
+    draws = jnp.concatenate([rec.f, rec.df]) + jax.random.normal(key, (n_samples, 2 * m)) @ chol.T
+    h = jax.vmap(lambda s: _hubble(s, rec.z))(draws)
+    return jnp.mean(h, axis=0), jnp.std(h, axis=0)
+
+
+def hubble_direct(rec: Reconstruction) -> HubbleReconstruction:
+    """For a GP trained on H(z) itself (OHD): its f is H."""
+    m = rec.z.shape[0]
+    cov = rec.cov[:m, :m]
+    return HubbleReconstruction(z=rec.z, H=rec.f, sigma=jnp.sqrt(jnp.diag(cov)), cov=cov)
+
+
+def first_crossing(z, g) -> float:
+    """The first z where g changes sign (g sampled on z), refined by bisection (optimistix)
+    on the linear interpolant of g; NaN if g never changes sign."""
+    z, g = np.asarray(z), np.asarray(g)
+    idx = np.nonzero(np.sign(g[1:]) != np.sign(g[:-1]))[0]
+    if idx.size == 0:
+        return float("nan")
+    i = int(idx[0])
+    zj, gj = jnp.asarray(z), jnp.asarray(g)
+    sol = optx.root_find(
+        lambda x, _: jnp.interp(x, zj, gj),
+        optx.Bisection(rtol=1e-10, atol=1e-10),
+        0.5 * (z[i] + z[i + 1]),
+        options={"lower": z[i], "upper": z[i + 1]},
+        throw=False,
+    )
+    return float(sol.value)
+
+
+def depth_of_precision(h: HubbleReconstruction, target: float = 0.1) -> float:
+    """The redshift where sigma_H/H first reaches `target` (paper: 10%)."""
+    return first_crossing(h.z, np.asarray(h.sigma / h.H) - target)
+
+
+def departure_redshift(h: HubbleReconstruction, h_model, z_max: float | None = None) -> float:
+    """The redshift beyond which the model H(z) stays outside the 1-sigma band (up to z_max).
+
+    Brief excursions at low z, where a realisation grazes the band's edge, do not count:
+    this is the last entry into "outside" before z_max (default: the 10%-precision depth,
+    or the grid's end). NaN if the model is inside the band at z_max.
+    """
+    z = np.asarray(h.z)
+    z_max = depth_of_precision(h) if z_max is None else z_max
+    z_max = z[-1] if not np.isfinite(z_max) else z_max
+    g = np.abs(np.asarray(h_model) - np.asarray(h.H)) - np.asarray(h.sigma)
+    keep = z <= z_max
+    z, g = z[keep], g[keep]
+    if g.size == 0 or g[-1] <= 0:
+        return float("nan")
+    inside = np.nonzero(g <= 0)[0]
+    if inside.size == 0:
+        return float(z[0])
+    i = int(inside[-1])
+    return first_crossing(z[i : i + 2], g[i : i + 2])
+
+
+def load_ohd() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 36 H(z) measurements of Yu, Ratra & Wang 2018 (z, H, sigma_H in km/s/Mpc).
+
+    Shipped as ``jaxsiren/data/ohd_yu2018.csv`` with its provenance header (31 cosmic
+    chronometers + 5 BAO; the 5 BAO rows come from a single public copy).
+    """
+    text = resources.files("jaxsiren").joinpath("data", "ohd_yu2018.csv").read_text()
+    rows = [line.split(",")[:3] for line in text.splitlines() if line and not line.startswith("#")]
+    table = np.array(rows[1:], dtype=float)  # rows[0] is the column header
+    return table[:, 0], table[:, 1], table[:, 2]

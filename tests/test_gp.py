@@ -1,0 +1,114 @@
+import importlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsiren as js
+
+gp = importlib.import_module("jaxsiren.gp")
+
+
+def smooth(x):
+    return np.sin(1.3 * x) + 0.3 * x
+
+
+def dsmooth(x):
+    return 1.3 * np.cos(1.3 * x) + 0.3
+
+
+@pytest.fixture(scope="module")
+def fits():
+    # Eight data sets from a known smooth function with known heteroscedastic noise.
+    out = []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        x = np.sort(rng.uniform(0.0, 5.0, 80))
+        sig = 0.05 + 0.05 * rng.uniform(size=80)
+        out.append((gp.fit_gp(x, smooth(x) + sig * rng.normal(size=80), sig, n_starts=2), x))
+    return out
+
+
+def test_coverage_of_f_and_derivative(fits):
+    # Predicted 1-sigma bands contain the truth at the expected rate (68%): over 8 data
+    # sets x 12 points, with correlated points, accept 50-85% for f and f'.
+    zg = np.linspace(0.5, 4.5, 12)
+    inside_f, inside_df = [], []
+    for fit, _ in fits:
+        rec = gp.reconstruct(fit, zg)
+        inside_f.append(np.abs(np.asarray(rec.f) - smooth(zg)) < np.asarray(rec.sigma_f))
+        inside_df.append(np.abs(np.asarray(rec.df) - dsmooth(zg)) < np.asarray(rec.sigma_df))
+    assert 0.5 < np.mean(inside_f) < 0.85
+    assert 0.5 < np.mean(inside_df) < 0.85
+    # All within 4 sigma.
+    for fit, _ in fits[:2]:
+        rec = gp.reconstruct(fit, zg)
+        assert np.max(np.abs(np.asarray(rec.df) - dsmooth(zg)) / np.asarray(rec.sigma_df)) < 4
+
+
+def test_derivative_covariance_against_finite_differences_of_samples(fits):
+    # Draw f on a fine grid from the posterior; finite differences of the draws must have
+    # the predicted variance of f' and covariance with f (the kernel-derivative blocks).
+    fit, _ = fits[0]
+    h = 1e-3
+    z0 = np.array([1.0, 2.5, 4.0])
+    grid = np.sort(np.concatenate([z0 - h, z0, z0 + h]))
+    rec_f = gp.reconstruct(fit, grid, derivative=False)
+    m = grid.size
+    chol = jnp.linalg.cholesky(rec_f.cov[:m, :m] + 1e-14 * jnp.eye(m))
+    draws = rec_f.f + jax.random.normal(jax.random.key(0), (40_000, m)) @ chol.T
+    d = (draws[:, 2::3] - draws[:, 0::3]) / (2 * h)
+    f_mid = draws[:, 1::3]
+    rec = gp.reconstruct(fit, z0)
+    # 4e4 draws: a variance to ~1% (sampling) and the FD error O(h^2) ~ 1e-6.
+    np.testing.assert_allclose(jnp.var(d, axis=0), rec.sigma_df**2, rtol=0.04)
+    cov = jnp.mean((d - d.mean(0)) * (f_mid - f_mid.mean(0)), axis=0)
+    np.testing.assert_allclose(cov, rec.cov_f_df, atol=0.04 * float(jnp.max(rec.sigma_f * rec.sigma_df)))
+
+
+def test_hubble_from_noiseless_lcdm_distances():
+    cosmo = js.FlatLambdaCDM(H0=67.8, Om=0.308)
+    z = np.linspace(0.02, 3.0, 150)
+    dl = np.asarray(js.luminosity_distance(cosmo, z))
+    fit = gp.fit_gp(z, dl, 1e-6 * dl + 1e-3, n_starts=1)
+    zg = np.linspace(0.1, 2.9, 30)
+    h = gp.hubble_from_distances(gp.reconstruct(fit, zg))
+    # Noise 1e-6 relative: the reconstruction is the interpolant, H to ~1e-4.
+    np.testing.assert_allclose(h.H, js.hubble_parameter(cosmo, zg), rtol=5e-4)
+
+
+def test_sampling_agrees_with_linear_propagation():
+    cosmo = js.FlatLambdaCDM(H0=67.8, Om=0.308)
+    rng = np.random.default_rng(5)
+    z = np.sort(rng.uniform(0.05, 3.0, 300))
+    dl = np.asarray(js.luminosity_distance(cosmo, z))
+    sig = 0.02 * dl
+    fit = gp.fit_gp(z, dl + sig * rng.normal(size=z.size), sig, n_starts=1)
+    zg = np.linspace(0.2, 1.5, 14)
+    rec = gp.reconstruct(fit, zg)
+    h = gp.hubble_from_distances(rec)
+    mean, std = gp.hubble_by_sampling(jax.random.key(1), rec, n_samples=20_000)
+    # Where sigma_H/H is a few percent, linear propagation is exact to second order:
+    # 2e4 draws estimate a std to 0.5%; 5% allows for the non-linearity.
+    assert float(jnp.max(h.sigma / h.H)) < 0.1
+    np.testing.assert_allclose(std, h.sigma, rtol=0.05)
+    np.testing.assert_allclose(mean, h.H, rtol=0.01)
+
+
+def test_crossings_and_ohd():
+    z = np.linspace(0, 4, 41)
+    assert gp.first_crossing(z, z - 1.234) == pytest.approx(1.234, abs=1e-9)
+    assert np.isnan(gp.first_crossing(z, z + 1))
+    oz, oh, os = gp.load_ohd()
+    assert oz.size == 36 and oz.min() == pytest.approx(0.07) and oz.max() == pytest.approx(2.36)
+    assert np.all(os > 0) and oh[0] == pytest.approx(69.0)
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError, match="kernel"):
+        gp.fit_gp([0, 1, 2], [1, 2, 3], [1, 1, 1], kernel="exponential")
+    with pytest.raises(ValueError, match="sigma must be > 0"):
+        gp.fit_gp([0, 1, 2], [1, 2, 3], [1, 0, 1])
+    with pytest.raises(ValueError, match="1-D"):
+        gp.fit_gp([0, 1], [1, 2], [1, 1])
