@@ -138,29 +138,38 @@ class Posterior(eqx.Module):
         return {"posterior": {n: self.samples[..., i] for i, n in enumerate(self.names)}}
 
 
-def distance_model(z):
-    """A fast flat-cosmology d_L(z_n) for fixed redshifts: Gauss-Legendre between sorted z.
+class DistanceModel(eqx.Module):
+    """A fast flat-cosmology d_L(z_n) at fixed redshifts: Gauss-Legendre between sorted z.
 
-    Returns f(cosmo) -> d_L at `z` [Mpc]. The comoving integral is accumulated over the
+    ``model(cosmo)`` gives d_L at `z` [Mpc]. The comoving integral is accumulated over the
     intervals between consecutive sorted redshifts with 8 nodes each (N * 8 evaluations
-    of E(z) instead of N * 32); exact to ~1e-12 relative (tests/test_inference.py).
+    of E(z) instead of N * 32); exact to ~1e-12 relative (tests/test_inference.py). Its
+    arrays are pytree leaves, so a jitted sampler is reused for any catalog of one size.
     """
+
+    z: jax.Array
+    nodes: jax.Array
+    weights: jax.Array
+    inverse: jax.Array
+
+    def __call__(self, cosmo: Cosmology) -> jax.Array:
+        chi = jnp.cumsum(jnp.sum(self.weights / cosmo.efunc(self.nodes), axis=-1))
+        return (1.0 + self.z) * (C_KM_S / cosmo.H0) * chi[self.inverse]
+
+
+def distance_model(z) -> DistanceModel:
+    """The `DistanceModel` of the redshifts `z`."""
     z = np.asarray(z, dtype=float)
     order = np.argsort(z)
-    zs = z[order]
-    edges = np.concatenate([[0.0], zs])
+    edges = np.concatenate([[0.0], z[order]])
     x, w = np.polynomial.legendre.leggauss(8)
     a, b = edges[:-1, None], edges[1:, None]
-    nodes = jnp.asarray(a + (b - a) * (x + 1) / 2)
-    weights = jnp.asarray((b - a) / 2 * w)
-    inverse = jnp.asarray(np.argsort(order))
-    zj = jnp.asarray(z)
-
-    def dl(cosmo):
-        chi = jnp.cumsum(jnp.sum(weights / cosmo.efunc(nodes), axis=-1))
-        return (1.0 + zj) * (C_KM_S / cosmo.H0) * chi[inverse]
-
-    return dl
+    return DistanceModel(
+        z=jnp.asarray(z),
+        nodes=jnp.asarray(a + (b - a) * (x + 1) / 2),
+        weights=jnp.asarray((b - a) / 2 * w),
+        inverse=jnp.asarray(np.argsort(order)),
+    )
 
 
 def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma):
@@ -171,10 +180,8 @@ def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma):
     return jnp.where(inside, -0.5 * jnp.sum(r**2), -jnp.inf)
 
 
-@functools.partial(
-    jax.jit, static_argnames=("names", "n_chains", "n_warmup", "n_samples", "dl_fn", "vectorized")
-)
-def _run_nuts(key, cosmo, bounds, d_obs, sigma, *, names, n_chains, n_warmup, n_samples, dl_fn, vectorized):
+@functools.partial(jax.jit, static_argnames=("names", "n_chains", "n_warmup", "n_samples", "vectorized"))
+def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_warmup, n_samples, vectorized):
     logdensity = functools.partial(
         _log_posterior, cosmo=cosmo, names=names, bounds=bounds, dl_fn=dl_fn, d_obs=d_obs, sigma=sigma
     )
@@ -242,18 +249,17 @@ def sample_posterior(
         raise ValueError("R-hat needs n_chains >= 2")
     box = {**PRIOR_BOUNDS, **(bounds or {})}
     bounds_arr = jnp.asarray([box[n] for n in names], dtype=float)
-    dl_fn = _DistanceModelCache.get(np.asarray(z, dtype=float))
     pos, div, x_map = _run_nuts(
         key,
         cosmo,
         bounds_arr,
+        distance_model(z),
         jnp.asarray(d_obs, dtype=float),
         jnp.asarray(sigma, dtype=float),
         names=names,
         n_chains=int(n_chains),
         n_warmup=int(n_warmup),
         n_samples=int(n_samples),
-        dl_fn=dl_fn,
         vectorized=chain_method == "vectorized",
     )
     rhat = np.asarray(blackjax.rhat(pos, chain_axis=0, sample_axis=1))
@@ -279,21 +285,6 @@ def sample_posterior(
         map_estimate=np.asarray(x_map),
         converged=converged,
     )
-
-
-class _DistanceModelCache:
-    """One `distance_model` per set of redshifts, so a jitted sampler is reused, not rebuilt."""
-
-    _models: dict = {}
-
-    @classmethod
-    def get(cls, z: np.ndarray):
-        k = (z.shape, z.tobytes())
-        if k not in cls._models:
-            if len(cls._models) > 32:
-                cls._models.clear()
-            cls._models[k] = distance_model(z)
-        return cls._models[k]
 
 
 # --- Data from a catalog --------------------------------------------------------------------

@@ -1,0 +1,246 @@
+"""The `jaxsiren` command: reproduce the paper, or run its stages one by one.
+
+    jaxsiren reproduce [--out DIR] [--fast] [--seed S]
+    jaxsiren simulate CONFIG.toml|A|B|C|D|<preset> [--out FILE] [--events N] [--seed S]
+    jaxsiren fit CATALOG [--out FILE]
+    jaxsiren gp CATALOG [--out DIR]
+    jaxsiren plot CATALOG [--out DIR]
+
+Bad input ends with a one-line error and exit status 2 (``--debug`` shows the traceback).
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def _progress_bars(quiet: bool):
+    """A progress(stage, i, n) callback drawing one tqdm bar per stage."""
+    from tqdm import tqdm
+
+    bars = {}
+
+    def progress(stage, i, n):
+        if quiet:
+            return
+        if stage not in bars:
+            for b in bars.values():
+                b.close()
+            bars[stage] = tqdm(total=n, desc=f"{stage:>9}", unit="step", leave=False, file=sys.stderr)
+        bars[stage].n = i
+        bars[stage].refresh()
+
+    return progress, bars
+
+
+def _configuration(target: str):
+    from jaxsiren.config import PRESETS, load_configuration, preset
+
+    if target in PRESETS:
+        return preset(target)
+    path = Path(target)
+    if path.suffix == ".toml":
+        if not path.is_file():
+            raise FileNotFoundError(f"no configuration file {path}")
+        return load_configuration(path)
+    raise ValueError(f"unknown configuration {target!r}: give a .toml file or one of {sorted(PRESETS)}")
+
+
+def _catalog_and_config(path: str):
+    from jaxsiren.catalog import read_catalog
+    from jaxsiren.config import Configuration
+
+    cat = read_catalog(path)
+    cfg = cat.metadata.get("configuration")
+    if not isinstance(cfg, dict):
+        raise ValueError(f"catalog {path} carries no configuration in its metadata")
+    return cat, Configuration.from_dict(cfg)
+
+
+def cmd_reproduce(args, say):
+    from jaxsiren.report import reproduce
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output directory {out} is a file")
+    progress, bars = _progress_bars(args.quiet)
+    t0 = time.perf_counter()
+    res = reproduce(out, fast=args.fast, seed=args.seed, progress=progress)
+    for b in bars.values():
+        b.close()
+    for stage, s in res["wall_time_s"].items():
+        say(f"{stage:>9}: {s:.1f} s")
+    a = res["catalogs"]
+    say(
+        "sigma(H0)/H0 = " + ", ".join(f"{k} {v['sigma_H0_over_H0']:.2%}" for k, v in a.items())
+        + f"; report in {out / 'REPORT.md'} ({time.perf_counter() - t0:.0f} s)"
+    )  # fmt: skip
+
+
+def cmd_simulate(args, say):
+    from tqdm import tqdm
+
+    from jaxsiren import pipeline
+    from jaxsiren.catalog import write_catalog
+
+    cfg = _configuration(args.target)
+    if args.events is not None:
+        cfg = cfg.replace(n_events=args.events)
+    if args.seed is not None:
+        cfg = cfg.replace(seed=args.seed)
+    out = Path(args.out or f"{cfg.name}.csv")
+    bar = tqdm(total=cfg.n_events, desc="detected", disable=args.quiet, leave=False, file=sys.stderr)
+
+    def progress(n, drawn):
+        bar.n = n
+        bar.set_postfix(drawn=drawn)
+        bar.refresh()
+
+    t0 = time.perf_counter()
+    cat = pipeline.simulate(cfg, progress=progress)
+    bar.close()
+    write_catalog(cat, out)
+    mean, std = cat.snr_stats()
+    say(
+        f"{cfg.name}: {len(cat)} events, acceptance {cat.acceptance_rate:.1%}, SNR {mean:.2f} ± {std:.2f}, "
+        f"{time.perf_counter() - t0:.1f} s -> {out}"
+    )
+
+
+def cmd_fit(args, say):
+    from jaxsiren import pipeline
+
+    cat, cfg = _catalog_and_config(args.catalog)
+    res = pipeline.lcdm_analysis(cat, cfg)
+    summary = {
+        "sigma_H0_over_H0": res["sigma_H0_over_H0"],
+        "sigma_Om": res["sigma_Om"],
+        "n_events_for_1pct_H0": [res["n_events_for_1pct_H0"], res["n_events_for_1pct_H0_scatter"]],
+    }
+    for label in ("mcmc", "mcmc_sigma0"):
+        post = res[label]
+        summary[label] = {
+            "converged": post.converged,
+            "rhat": post.rhat.tolist(),
+            "ess": post.ess.tolist(),
+            **(
+                {n: [float(post.mean[i]), float(post.std[i])] for i, n in enumerate(post.names)}
+                if post.converged
+                else {}
+            ),
+        }
+    out = Path(args.out or Path(args.catalog).with_suffix("").as_posix() + "_fit.json")
+    out.write_text(json.dumps(summary, indent=1))
+    mc = summary["mcmc"]
+    h0 = (
+        f"H0 = {mc['H0'][0]:.2f} ± {mc['H0'][1]:.2f}"
+        if mc["converged"]
+        else "NUTS not converged (R-hat > 1.01)"
+    )
+    fisher = f"Fisher sigma(H0)/H0 = {summary['sigma_H0_over_H0']:.3%}, sigma(Om) = {summary['sigma_Om']:.4f}"
+    say(f"{fisher}; {h0} -> {out}")
+
+
+def cmd_gp(args, say):
+    from jaxsiren import pipeline, plotting
+
+    cat, cfg = _catalog_and_config(args.catalog)
+    res = pipeline.gp_analysis(cat, cfg)
+    out = Path(args.out)
+    files = plotting.save(
+        plotting.plot_gp_panels({cfg.name: (res["hubble"], res["model"])}), out / f"{cfg.name}_gp"
+    )
+    h = res["hubble"]
+    table = {"z": h.z.tolist(), "H": h.H.tolist(), "sigma_H": h.sigma.tolist(), "z_10pct": res["gp_z_10pct"]}
+    (out / f"{cfg.name}_gp.json").write_text(json.dumps(table))
+    say(f"H(z) to 10% up to z = {res['gp_z_10pct']:.2f} -> {files[0]}")
+
+
+def cmd_plot(args, say):
+    import numpy as np
+
+    from jaxsiren import pipeline, plotting
+
+    cat, cfg = _catalog_and_config(args.catalog)
+    out = Path(args.out)
+    z = np.linspace(0, 5, 200)
+    name = cfg.name
+    files = []
+    files += plotting.save(
+        plotting.plot_redshift_distributions({name: {name: cat}}, pipeline.theory_redshift_curve(cfg)),
+        out / f"{name}_z",
+    )
+    files += plotting.save(
+        plotting.plot_error_z({name: ({name: cat}, float(np.max(cat.z)))}, (z, pipeline.lensing_curve(z))),
+        out / f"{name}_error_z",
+    )
+    fid = {name: (z, pipeline.fiducial_distance_curve(cfg, z))}
+    files += plotting.save(plotting.plot_mock_data({name: (cat, 4.0)}, fid), out / f"{name}_mock_data")
+    say("wrote " + ", ".join(str(f) for f in files if f.suffix == ".png"))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxsiren", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quiet", action="store_true", help="no progress bars or summaries")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("reproduce", help="every result of the paper into one directory")
+    r.add_argument("--out", default="jaxsiren-results")
+    r.add_argument("--fast", action="store_true", help="smaller catalogs and chains (a smoke run)")
+    r.add_argument("--seed", type=int, default=0)
+    s = sub.add_parser("simulate", help="simulate one catalog")
+    s.add_argument("target", help="a preset (A, B, C, D, ...) or a TOML configuration")
+    s.add_argument("--out", help="catalog file (.csv or .npz; default NAME.csv)")
+    s.add_argument("--events", type=int)
+    s.add_argument("--seed", type=int)
+    f = sub.add_parser("fit", help="Lambda-CDM Fisher and NUTS from a catalog")
+    f.add_argument("catalog")
+    f.add_argument("--out")
+    g = sub.add_parser("gp", help="GP reconstruction of H(z) from a catalog")
+    g.add_argument("catalog")
+    g.add_argument("--out", default=".")
+    pl = sub.add_parser("plot", help="the catalog figures")
+    pl.add_argument("catalog")
+    pl.add_argument("--out", default=".")
+    for sp in (r, s, f, g, pl):
+        sp.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS)
+        sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS)
+    return p
+
+
+COMMANDS = {
+    "reproduce": cmd_reproduce,
+    "simulate": cmd_simulate,
+    "fit": cmd_fit,
+    "gp": cmd_gp,
+    "plot": cmd_plot,
+}
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the CLI is an entry point: it needs float64
+
+    def say(msg):
+        if not args.quiet:
+            print(msg)
+
+    try:
+        out = getattr(args, "out", None)
+        if args.command in ("gp", "plot") and out and Path(out).exists() and not Path(out).is_dir():
+            raise NotADirectoryError(f"output directory {out} is a file")
+        COMMANDS[args.command](args, say)
+    except (ValueError, OSError, RuntimeError, KeyError) as exc:
+        if args.debug:
+            raise
+        print(f"jaxsiren: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

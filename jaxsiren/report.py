@@ -1,0 +1,358 @@
+"""`jaxsiren reproduce`: every result of the paper into one directory, with a report.
+
+Writes the catalogs (CSV), every figure (PNG and PDF), ``results.json`` (machine-readable,
+each number beside the paper's under ``paper``) and ``REPORT.md`` (the same numbers in
+tables with relative differences and Monte-Carlo scatter, the figures embedded, versions,
+seed and wall time per stage). Files appear complete or not at all.
+"""
+
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from contextlib import contextmanager
+from importlib.metadata import version
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxsiren import pipeline, plotting
+from jaxsiren.catalog import write_catalog
+from jaxsiren.config import preset
+
+PAPER_CONFIGS = ("A", "B", "C", "D")
+FURTHER = {
+    "varied_mean": {k: f"{k}-measured" for k in PAPER_CONFIGS},
+    "sfr": {"hopkins": "B-hopkins", "kistler": "B-kistler", "fiducial": "B"},
+    "iota_prior": {"B": "B-jet", "D": "D-jet"},
+}
+
+
+class Settings:
+    """Sizes of a run: the paper's (full) or a smoke run (fast)."""
+
+    def __init__(self, fast: bool):
+        self.fast = fast
+        self.n_events = 100 if fast else 1000
+        self.scatter_seeds = 0 if fast else 4  # extra seeds for the catalog-to-catalog scatter
+        self.nuts = {"n_warmup": 200, "n_samples": 300} if fast else {"n_warmup": 1000, "n_samples": 2000}
+        self.n_resample = 20 if fast else 200
+        self.n_angles = 16 if fast else 1024
+        self.gp_starts = 1 if fast else 4
+
+
+def _clean(x):
+    """JSON-ready: numpy to Python, non-finite floats to None."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    return x
+
+
+def _atomic_text(path: Path, text: str) -> Path:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def reproduce(
+    out: str | Path = "jaxsiren-results", *, fast: bool = False, seed: int = 0, progress=None
+) -> dict:
+    """Run the whole paper into `out`; returns the results dictionary (also results.json).
+
+    `progress(stage, i, n)` is called as work proceeds (the CLI draws bars with it).
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output directory {out} is a file")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "catalogs").mkdir(exist_ok=True)
+    (out / "figures").mkdir(exist_ok=True)
+    st = Settings(fast)
+    wall: dict[str, float] = {}
+    figures: list[str] = []
+    report = progress or (lambda stage, i, n: None)
+
+    @contextmanager
+    def stage(name):
+        t0 = time.perf_counter()
+        yield
+        wall[name] = round(time.perf_counter() - t0, 2)
+
+    def fig(f, name):
+        for p in plotting.save(f, out / "figures" / name):
+            if p.suffix == ".png":
+                figures.append(str(p.relative_to(out)))
+
+    def cfg_of(name, s=seed):
+        return preset(name).replace(n_events=st.n_events, seed=s)
+
+    # 1. Catalogs A-D and the variants of Sec. 5.
+    names = list(PAPER_CONFIGS) + sorted(
+        {v for group in FURTHER.values() for v in group.values()} - set(PAPER_CONFIGS)
+    )
+    cats = {}
+    with stage("catalogs"):
+        for i, name in enumerate(names):
+            report("catalogs", i, len(names))
+            cats[name] = pipeline.simulate(cfg_of(name))
+            write_catalog(cats[name], out / "catalogs" / f"{name}.csv")
+        report("catalogs", len(names), len(names))
+    # 2. Catalog-to-catalog scatter: A-D with further seeds (statistics, Fisher, GP depth).
+    extra = {k: [] for k in PAPER_CONFIGS}
+    with stage("scatter"):
+        seeds = [seed + 1 + j for j in range(st.scatter_seeds)]
+        total = len(seeds) * len(PAPER_CONFIGS)
+        for j, s in enumerate(seeds):
+            for i, k in enumerate(PAPER_CONFIGS):
+                report("scatter", j * len(PAPER_CONFIGS) + i, total)
+                c = cfg_of(k, s)
+                cat = pipeline.simulate(c)
+                extra[k].append(
+                    {
+                        "acceptance_rate": cat.acceptance_rate,
+                        **dict(zip(("snr_mean", "snr_std"), cat.snr_stats(), strict=True)),
+                        **pipeline.fisher_summary(cat, c),
+                        "gp_z_10pct": pipeline.gp_analysis(cat, c, n_starts=1)["gp_z_10pct"],
+                    }
+                )
+        report("scatter", total, total)
+    # 3. Lambda-CDM: Fisher, subsets, NUTS.
+    lcdm = {}
+    with stage("lcdm"):
+        for i, k in enumerate(PAPER_CONFIGS):
+            report("lcdm", i, 4)
+            lcdm[k] = pipeline.lcdm_analysis(cats[k], cfg_of(k), n_resample=st.n_resample, nuts=st.nuts)
+        report("lcdm", 4, 4)
+    # 4. GP H(z) and OHD.
+    gps = {}
+    with stage("gp"):
+        for i, k in enumerate(PAPER_CONFIGS):
+            report("gp", i, 5)
+            gps[k] = pipeline.gp_analysis(cats[k], cfg_of(k), n_starts=st.gp_starts)
+        ohd = pipeline.ohd_analysis()
+        report("gp", 5, 5)
+    # 5. Further comparisons (Fisher of each variant catalog).
+    further = {}
+    with stage("further"):
+        for group, members in FURTHER.items():
+            further[group] = {}
+            for label, name in members.items():
+                paper = pipeline.PAPER_FURTHER[name]
+                further[group][label] = {
+                    **pipeline.fisher_summary(cats[name], cfg_of(name)),
+                    "mean_rel_error": float(np.mean(cats[name].sigma_inst / cats[name].dl)),
+                    "paper": {"sigma_H0_over_H0": paper[0], "sigma_Om": paper[1]},
+                }
+    # 6. Figures.
+    with stage("figures"):
+        a = cfg_of("A")
+        fig(
+            plotting.plot_sigma_vs_v(pipeline.sigma_vs_v_study(n_angles=st.n_angles, seed=seed)), "sigma_vs_v"
+        )
+        fig(
+            plotting.plot_redshift_distributions(
+                {"ET+CE": {"A": cats["A"], "B": cats["B"]}, "ET": {"C": cats["C"], "D": cats["D"]}},
+                pipeline.theory_redshift_curve(a),
+            ),
+            "z_distribution",
+        )
+        zl = np.linspace(0, 5, 200)
+        panels = {
+            "ET+CE": ({"A": cats["A"], "B": cats["B"]}, 5.0),
+            "ET": ({"C": cats["C"], "D": cats["D"]}, 3.5),
+        }
+        fig(plotting.plot_error_z(panels, (zl, pipeline.lensing_curve(zl))), "error_z")
+        fid = {k: (zl, pipeline.fiducial_distance_curve(a, zl)) for k in PAPER_CONFIGS}
+        mock = {k: (cats[k], 4.0 if k in "AB" else 3.0) for k in PAPER_CONFIGS}
+        fig(plotting.plot_mock_data(mock, fid), "mock_data")
+        fig(plotting.plot_lcdm_errors({k: lcdm[k]["subsets"] for k in PAPER_CONFIGS}, a.H0), "lcdm_error")
+        posts = {
+            k: {"simulation": lcdm[k]["mcmc"], r"$2d_L/\rho$": lcdm[k]["mcmc_sigma0"]} for k in PAPER_CONFIGS
+        }
+        fig(plotting.plot_posteriors(posts, (a.H0, a.Om)), "mcmc")
+        fig(plotting.plot_gp_panels({k: (g["hubble"], g["model"]) for k, g in gps.items()}), "gp")
+        fig(
+            plotting.plot_gw_vs_ohd({k: g["hubble"] for k, g in gps.items()}, ohd["data"], ohd["hubble"]),
+            "gw_vs_ohd",
+        )
+        sfr_cats = {"Fiducial": cats["B"], "Kistler": cats["B-kistler"], "Hopkins": cats["B-hopkins"]}
+        sfr_th = {label: pipeline.theory_redshift_curve(cfg_of(n)) for label, n in
+                  (("Fiducial", "B"), ("Kistler", "B-kistler"), ("Hopkins", "B-hopkins"))}  # fmt: skip
+        fig(plotting.plot_sfr_comparison(sfr_cats, sfr_th), "sfr_comparison")
+        varied = {k: (cats[f"{k}-measured"], cats[k]) for k in PAPER_CONFIGS}
+        fig(plotting.plot_error_pairs(varied, labels=("varied v-bar", "fixed v-bar")), "error_varied_v")
+        iota = {k: (cats[f"{k}-jet"], cats[k]) for k in ("B", "D")}
+        fig(plotting.plot_error_pairs(iota, labels=("iota prior", "v prior")), "error_v_iota_BD")
+    results = _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall)
+    _atomic_text(out / "results.json", json.dumps(_clean(results), indent=1))
+    _atomic_text(out / "REPORT.md", render_report(results))
+    return results
+
+
+def _posterior_summary(post):
+    if not post.converged:
+        return None  # R-hat > 1.01: not reported (the flag says why)
+    return {n: [float(post.mean[i]), float(post.std[i])] for i, n in enumerate(post.names)}
+
+
+def _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall):
+    out = {}
+    for k in PAPER_CONFIGS:
+        cat, lc, g = cats[k], lcdm[k], gps[k]
+        mean, std = cat.snr_stats()
+        entry = {
+            "acceptance_rate": cat.acceptance_rate,
+            "snr_mean": mean,
+            "snr_std": std,
+            "sigma_H0_over_H0": lc["sigma_H0_over_H0"],
+            "sigma_Om": lc["sigma_Om"],
+            "n_events_for_1pct_H0": lc["n_events_for_1pct_H0"],
+            "n_events_for_1pct_H0_scatter": lc["n_events_for_1pct_H0_scatter"],
+            "mcmc": _posterior_summary(lc["mcmc"]),
+            "mcmc_sigma0": _posterior_summary(lc["mcmc_sigma0"]),
+            "mcmc_diagnostics": {
+                label: {
+                    "rhat": lc[label].rhat,
+                    "ess": lc[label].ess,
+                    "divergences": lc[label].divergences,
+                    "converged": lc[label].converged,
+                }
+                for label in ("mcmc", "mcmc_sigma0")
+            },  # fmt: skip
+            "fisher_sigma0": lc["fisher_sigma0"],
+            "gp_z_10pct": g["gp_z_10pct"],
+            "gp_z_departure": g["gp_z_departure"],
+            "gp_hyperparameters": {"sigma_f_Mpc": g["fit"].amplitude, "length_scale": g["fit"].length_scale},
+            "paper": {**pipeline.PAPER[k], **pipeline.PAPER_LCDM[k], **pipeline.PAPER_GP[k]},
+        }
+        rows = [
+            {
+                q: r[q]
+                for q in (
+                    "acceptance_rate",
+                    "snr_mean",
+                    "snr_std",
+                    "sigma_H0_over_H0",
+                    "sigma_Om",
+                    "gp_z_10pct",
+                )
+            }
+            for r in extra[k]
+        ]
+        rows.append({q: entry[q] for q in rows[0]} if rows else {})
+        entry["scatter"] = {
+            q: float(np.nanstd([r[q] for r in rows], ddof=1)) if len(rows) > 1 else None
+            for q in (rows[0] if rows else {})
+        }
+        entry["scatter_seeds"] = len(rows)
+        out[k] = entry
+    return {
+        "catalogs": out,
+        "further": further,
+        "figures": figures,
+        "catalog_files": [f"catalogs/{k}.csv" for k in cats],
+        "settings": {"fast": st.fast, "n_events": st.n_events, "seed": seed, "nuts": st.nuts},
+        "versions": {
+            "jaxsiren": version("jaxsiren"),
+            "jax": jax.__version__,
+            "numpy": np.__version__,
+            "python": platform.python_version(),
+            "machine": platform.machine(),
+        },
+        "wall_time_s": wall,
+    }
+
+
+def _fmt(x, digits=4):
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}g}"
+
+
+def _rel(ours, paper):
+    if ours is None or paper is None or not math.isfinite(ours) or paper == 0:
+        return "-"
+    return f"{(ours - paper) / paper:+.1%}"
+
+
+REPORTED = (
+    "acceptance_rate",
+    "snr_mean",
+    "snr_std",
+    "sigma_H0_over_H0",
+    "sigma_Om",
+    "n_events_for_1pct_H0",
+    "gp_z_10pct",
+    "gp_z_departure",
+)
+
+
+def render_report(res: dict) -> str:
+    """REPORT.md text: every number of the paper beside ours."""
+    r = res["catalogs"]
+    lines = ["# jaxsiren reproduction of Du & Xu (short-GRB priors on BNS standard sirens)", ""]
+    s = res["settings"]
+    lines += [
+        f"Run: {'FAST smoke run' if s['fast'] else 'full'}; {s['n_events']} events per catalog; "
+        f"seed {s['seed']}; NUTS 4 chains x ({s['nuts']['n_warmup']} warmup + "
+        f"{s['nuts']['n_samples']} samples).",
+        (
+            f"Seed scatter: standard deviation over {r['A']['scatter_seeds']} catalogs with different seeds."
+            if r["A"]["scatter_seeds"] > 1
+            else "No seed scatter in this run (fast mode); the full run repeats A-D with 4 more seeds."
+        ),
+        "",
+        "## Catalogs, Lambda-CDM Fisher and GP depth",
+        "",
+        "| config | quantity | ours | seed scatter | paper | ours vs paper |",
+        "|---|---|---|---|---|---|",
+    ]
+    for k, e in r.items():
+        for q in REPORTED:
+            sc = e["scatter"].get(q) if q != "n_events_for_1pct_H0" else e["n_events_for_1pct_H0_scatter"]
+            lines.append(f"| {k} | {q} | {_fmt(e[q])} | {_fmt(sc, 2)} | {_fmt(e['paper'].get(q))} | "
+                         f"{_rel(e[q], e['paper'].get(q))} |")  # fmt: skip
+    lines += ["", "## MCMC (NUTS), mean ± 1σ", ""]
+    lines += ["| config | case | H0 ours | H0 paper | Om ours | Om paper |", "|---|---|---|---|---|---|"]
+    for k, e in r.items():
+        for label in ("mcmc", "mcmc_sigma0"):
+            ours, paper = e[label], e["paper"][label]
+            case = "simulation" if label == "mcmc" else "2 d_L/rho"
+            if ours is None:
+                lines.append(
+                    f"| {k} | {case} | not converged (R-hat > 1.01) | {paper['H0']} | - | {paper['Om']} |"
+                )
+                continue
+            h0 = f"{ours['H0'][0]:.2f} ± {ours['H0'][1]:.2f} | {paper['H0'][0]} ± {paper['H0'][1]}"
+            om = f"{ours['Om'][0]:.4f} ± {ours['Om'][1]:.4f} | {paper['Om'][0]} ± {paper['Om'][1]}"
+            lines.append(f"| {k} | {case} | {h0} | {om} |")
+    lines += ["", "## Further comparisons (paper Sec. 5): Fisher errors with all events", "",
+              "| comparison | case | sigma(H0)/H0 ours | paper | sigma(Om) ours | paper | mean sigma_dL/dL |",
+              "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for group, members in res["further"].items():
+        for label, e in members.items():
+            lines.append(
+                f"| {group} | {label} | {e['sigma_H0_over_H0']:.4%} | {e['paper']['sigma_H0_over_H0']:.3%} | "
+                f"{e['sigma_Om']:.4f} | {e['paper']['sigma_Om']} | {e['mean_rel_error']:.4f} |"
+            )
+    lines += ["", "## Figures", ""]
+    lines += [f"![{Path(f).stem}]({f})" for f in res["figures"]]
+    lines += ["", "## Catalogs", ""] + [f"- [{f}]({f})" for f in res["catalog_files"]]
+    lines += ["", "## Run", "", f"versions: {res['versions']}", "", "wall time per stage [s]: " + ", ".join(
+        f"{k} {v}" for k, v in res["wall_time_s"].items())]  # fmt: skip
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,81 @@
+"""The `jaxsiren` command end to end: reproduce --fast, the stage commands, bad input."""
+
+import json
+import math
+import re
+
+import pytest
+
+from jaxsiren import cli
+
+
+def _numbers(x):
+    if isinstance(x, dict):
+        for v in x.values():
+            yield from _numbers(v)
+    elif isinstance(x, list):
+        for v in x:
+            yield from _numbers(v)
+    elif isinstance(x, int | float) and not isinstance(x, bool):
+        yield x
+
+
+def test_reproduce_fast(tmp_path):
+    out = tmp_path / "results"
+    assert cli.main(["--quiet", "reproduce", "--fast", "--out", str(out)]) == 0
+    report = (out / "REPORT.md").read_text()
+    # Every file the report names exists.
+    named = re.findall(r"\]\(([^)]+)\)", report)
+    assert len(named) >= 15
+    for rel in named:
+        assert (out / rel).is_file(), rel
+    res = json.loads((out / "results.json").read_text())
+    # Every number in results.json is finite (non-finite values are written as null).
+    assert all(math.isfinite(x) for x in _numbers(res))
+    for k in "ABCD":
+        c = res["catalogs"][k]
+        for key in (
+            "acceptance_rate",
+            "snr_mean",
+            "snr_std",
+            "sigma_H0_over_H0",
+            "sigma_Om",
+            "n_events_for_1pct_H0",
+        ):
+            assert isinstance(c[key], float), key
+            assert key in c["paper"]
+        assert set(c["mcmc"] or {}) <= {"H0", "Om"} and "gp_z_10pct" in c
+    assert set(res["further"]) == {"varied_mean", "sfr", "iota_prior"}
+
+
+@pytest.fixture(scope="module")
+def small_catalog(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cat")
+    path = d / "D.csv"
+    assert cli.main(["--quiet", "simulate", "D", "--events", "40", "--out", str(path)]) == 0
+    return path
+
+
+def test_stage_commands(small_catalog, tmp_path, capsys):
+    assert cli.main(["gp", str(small_catalog), "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "D_gp.png").is_file() and (tmp_path / "D_gp.json").is_file()
+    assert cli.main(["--quiet", "plot", str(small_catalog), "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "D_error_z.png").is_file()
+    assert "H(z) to 10%" in capsys.readouterr().out
+
+
+def test_bad_input_is_one_line_and_exit_2(small_catalog, tmp_path, capsys):
+    assert cli.main(["simulate", "E"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxsiren: error: unknown configuration 'E'") and err.count("\n") == 1
+    bad = tmp_path / "bad.csv"
+    bad.write_text("not a catalog\n")
+    assert cli.main(["fit", str(bad)]) == 2
+    assert "malformed catalog" in capsys.readouterr().err
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    assert cli.main(["reproduce", "--out", str(a_file)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert cli.main(["plot", str(small_catalog), "--out", str(a_file)]) == 2
+    with pytest.raises(ValueError):
+        cli.main(["--debug", "simulate", "E"])
