@@ -262,6 +262,7 @@ def _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall):
             for q in (rows[0] if rows else {})
         }
         entry["scatter_seeds"] = len(rows)
+        entry["scatter_samples"] = rows
         out[k] = entry
     return {
         "catalogs": out,
