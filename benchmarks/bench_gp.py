@@ -1,7 +1,11 @@
 """GP H(z) reconstruction: time to train (4 starts) and to predict d_L, d_L' and H on a
 200-point grid, for 1,000 events (catalog A) and for 10,000 synthetic events.
 
-Usage: python benchmarks/bench_gp.py [--small]
+At 10^4 events a dense GP costs O(N^3) per likelihood evaluation; with ``--per-eval`` the
+10^4 case times one marginal likelihood with its gradient (what each BFGS step needs)
+and one prediction instead of the whole training.
+
+Usage: python benchmarks/bench_gp.py [--small] [--per-eval]
 """
 
 import argparse
@@ -25,6 +29,9 @@ gp = importlib.import_module("jaxsiren.gp")
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true", help="1,000 events only")
+parser.add_argument(
+    "--per-eval", action="store_true", help="10^4: one likelihood+gradient, not a full training"
+)
 args = parser.parse_args()
 
 cat = pipeline.simulate(config.preset("A"))
@@ -38,6 +45,39 @@ if not args.small:
     order = np.argsort(cat.z)
     rel = np.interp(z, cat.z[order], (cat.sigma_tot / cat.dl)[order])
     sets[10_000] = (z, dl * (1 + rel * rng.normal(size=z.size)), dl * rel)
+
+if args.per_eval and 10_000 in sets:
+    z, d, s = sets.pop(10_000)
+    fit1 = gp.fit_gp(cat.z, cat.d_obs, cat.sigma_tot, n_starts=1)
+    zs, ys, ss = (jnp.asarray(a) for a in (z, d / np.max(np.abs(d)), s / np.max(np.abs(d))))
+
+    @jax.jit
+    def nll_and_grad(p):
+        return jax.value_and_grad(
+            lambda q: -gp._build(q[0], q[1], zs, ss, "squared_exponential", False).log_probability(ys)
+        )(p)
+
+    p0 = jnp.array([float(fit1.log_amp), float(fit1.log_scale)])
+    jax.block_until_ready(nll_and_grad(p0))
+    t0 = time.perf_counter()
+    jax.block_until_ready(nll_and_grad(p0))
+    t_eval = time.perf_counter() - t0
+    fit10 = gp.GPFit(z=zs, y=ys, sigma=ss, scale=float(np.max(np.abs(d))), log_amp=p0[0], log_scale=p0[1],
+                     starts=np.zeros((1, 3)), kernel="squared_exponential")  # fmt: skip
+    grid = jnp.linspace(0.0, float(np.max(z)), 200)
+    jax.block_until_ready(gp.reconstruct(fit10, grid).cov)
+    t0 = time.perf_counter()
+    jax.block_until_ready(gp.hubble_from_distances(gp.reconstruct(fit10, grid)).sigma)
+    t_pred = time.perf_counter() - t0
+    emit(
+        {
+            "bench": "gp_per_eval",
+            "n_events": 10_000,
+            "nll_and_grad_s": round(t_eval, 2),
+            "predict_s": round(t_pred, 2),
+            "peak_rss_mb": round(peak_rss_mb(), 1),
+        }
+    )
 
 for n, (z, d, s) in sets.items():
     for attempt in ("first (compile)", "second"):
