@@ -52,7 +52,7 @@ for rule in js.network_module.RULES:
         net = js.network("ET+CE", n_freq=nf, rule=rule)
         rho = js.snr(ev, net, per_detector=True)
         err = jnp.abs(rho / ref - 1.0)
-        batch = js.SourceParams(*(jnp.resize(getattr(ev, k), 1000) for k in js.PARAMETER_FIELDS))
+        batch = js.SourceParams(*(jnp.resize(getattr(ev, k), 1000) for k in js.SOURCE_FIELDS))
         compile_s, run_s, _ = timed(lambda b, net=net: js.snr(b, net), batch)
         emit(
             {

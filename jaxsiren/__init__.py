@@ -7,6 +7,8 @@ inversions, catalogs) raise with the one line to add:
 
 from jaxsiren import constants
 from jaxsiren import network as network_module
+from jaxsiren.catalog import Catalog, read_catalog, simulate_catalog, write_catalog
+from jaxsiren.config import Configuration, load_configuration, preset
 from jaxsiren.cosmology import (
     Cosmology,
     FlatLambdaCDM,
@@ -29,7 +31,10 @@ from jaxsiren.detectors import (
     position,
 )
 from jaxsiren.fisher import Inverse, fisher_matrix, invert_fisher
+from jaxsiren.gp import fit_gp, hubble_from_distances, reconstruct
+from jaxsiren.inference import cosmology_fisher, fisher_sigmas, sample_posterior
 from jaxsiren.network import Network, network, snr, whitened_strain
+from jaxsiren.population import FiducialSFR, HopkinsSFR, KistlerSFR, Population
 from jaxsiren.priors import (
     DistanceError,
     FaceOnPrior,
@@ -43,13 +48,36 @@ from jaxsiren.priors import (
     total_error,
 )
 from jaxsiren.psd import NoiseCurve, load_noise_curve, noise_curve
-from jaxsiren.waveform import PARAMETER_NAMES, SourceParams, f_lso, pn_phase, strain, time_to_merger
-
-PARAMETER_FIELDS = ("mc", "eta", "dl", "theta", "phi", "psi", "v", "tc", "phic")
+from jaxsiren.waveform import (
+    PARAMETER_NAMES,
+    SOURCE_FIELDS,
+    SourceParams,
+    f_lso,
+    pn_phase,
+    strain,
+    time_to_merger,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Catalog",
+    "Configuration",
+    "FiducialSFR",
+    "HopkinsSFR",
+    "KistlerSFR",
+    "Population",
+    "cosmology_fisher",
+    "fisher_sigmas",
+    "fit_gp",
+    "hubble_from_distances",
+    "load_configuration",
+    "preset",
+    "read_catalog",
+    "reconstruct",
+    "sample_posterior",
+    "simulate_catalog",
+    "write_catalog",
     "DistanceError",
     "FaceOnPrior",
     "FlatPrior",
@@ -63,8 +91,8 @@ __all__ = [
     "lensing_error",
     "sigma_dl_0",
     "total_error",
-    "PARAMETER_FIELDS",
     "PARAMETER_NAMES",
+    "SOURCE_FIELDS",
     "Cosmology",
     "Detector",
     "FlatLambdaCDM",

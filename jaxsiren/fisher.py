@@ -18,7 +18,7 @@ from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren.network import DEFAULT_CHUNK, Network, as_batch, whitened_strain
-from jaxsiren.waveform import SourceParams
+from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
 _PARAMETERS = {
@@ -35,7 +35,7 @@ _PARAMETERS = {
     "dl": ("dl", None),
     "ln_dl": ("dl", (jnp.log, jnp.exp)),
 }
-ALL_PARAMETERS = ("tc", "phic", "mc", "eta", "theta", "phi", "psi", "v", "dl")
+ALL_PARAMETERS = PARAMETER_NAMES
 PAPER_PARAMETERS = ("dl", "v")
 
 

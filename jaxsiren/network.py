@@ -31,7 +31,7 @@ from jaxtyping import Array, Float
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren.detectors import Detector, cosmic_explorer, et_triangle
 from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights
-from jaxsiren.waveform import SourceParams, f_lso, strain
+from jaxsiren.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain
 
 RULES = ("product", "simpson")
 
@@ -167,10 +167,7 @@ def _snr2_batch(ev, net, earth_rotation, chunk_size):
 
 def as_batch(ev: SourceParams) -> tuple[SourceParams, tuple[int, ...]]:
     """Broadcast all fields to one shape and flatten it: (event batch of shape (N,), shape)."""
-    leaves = [
-        jnp.asarray(getattr(ev, k), dtype=float)
-        for k in ("mc", "eta", "dl", "theta", "phi", "psi", "v", "tc", "phic")
-    ]
+    leaves = [jnp.asarray(getattr(ev, k), dtype=float) for k in SOURCE_FIELDS]
     shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
     flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
     return SourceParams(*flat), shape

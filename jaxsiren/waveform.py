@@ -16,6 +16,8 @@ Units: masses in Msun (detector frame), d_L in Mpc, f in Hz, t in s; inside, G =
 with masses and distances in seconds.
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
@@ -24,6 +26,7 @@ from jaxsiren._checks import check_range
 from jaxsiren.constants import EULER_GAMMA, MPC_S, MSUN_S
 from jaxsiren.detectors import Detector, antenna_pattern, position, source_direction
 
+# The nine parameters in the paper's order (Sec. 2.2).
 PARAMETER_NAMES = ("tc", "phic", "mc", "eta", "theta", "phi", "psi", "v", "dl")
 
 
@@ -67,6 +70,10 @@ class SourceParams(eqx.Module):
         for name in ("theta", "phi", "psi", "tc", "phic"):
             check_range(name, getattr(self, name), -jnp.inf, jnp.inf, lo_open=True, hi_open=True)
         return self
+
+
+SOURCE_FIELDS = tuple(f.name for f in dataclasses.fields(SourceParams))
+"""Field order of `SourceParams` (its positional arguments)."""
 
 
 def f_lso(ev: SourceParams) -> Float[Array, "*n"]:
