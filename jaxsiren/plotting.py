@@ -8,12 +8,10 @@ import os
 import tempfile
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; no display needed
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+# No matplotlib.use(): choosing the backend is the user's (a notebook keeps its own); on a
+# machine without a display matplotlib falls back to Agg by itself.
+import matplotlib.pyplot as plt
+import numpy as np
 
 _COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "black")
 
