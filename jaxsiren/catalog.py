@@ -12,8 +12,6 @@ import csv
 import dataclasses
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import equinox as eqx
@@ -22,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsiren._checks import require_x64
+from jaxsiren._io import atomic_write
 from jaxsiren.cosmology import Cosmology
 from jaxsiren.fisher import fisher_matrix
 from jaxsiren.network import DEFAULT_CHUNK, Network, snr
@@ -208,23 +207,6 @@ def simulate_catalog(
     )
 
 
-def _atomic_write(path: Path, write) -> Path:
-    """Run write(file) on a temporary file beside `path`, then rename it into place."""
-    path = Path(path)
-    if path.exists() and path.is_dir():
-        raise IsADirectoryError(f"{path} is a directory")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
-
-
 def write_catalog(cat: Catalog, path: str | Path) -> Path:
     """Write `cat` as CSV (``.csv``) or numpy archive (``.npz``), atomically."""
     path = Path(path)
@@ -235,7 +217,7 @@ def write_catalog(cat: Catalog, path: str | Path) -> Path:
         def write(f):
             np.savez(f, metadata=np.array(json.dumps(meta)), **arrays)
 
-        return _atomic_write(path, write)
+        return atomic_write(path, write)
     if path.suffix != ".csv":
         raise ValueError(f"catalog files end in .csv or .npz, got {path.name!r}")
     text = io.StringIO()
@@ -245,7 +227,7 @@ def write_catalog(cat: Catalog, path: str | Path) -> Path:
     cols = [getattr(cat, field) for field in COLUMNS.values()]
     for row in zip(*cols, strict=True):
         w.writerow([str(int(x)) if i == 0 else repr(float(x)) for i, x in enumerate(row)])
-    return _atomic_write(path, lambda f: f.write(text.getvalue().encode()))
+    return atomic_write(path, lambda f: f.write(text.getvalue().encode()))
 
 
 def read_catalog(path: str | Path) -> Catalog:

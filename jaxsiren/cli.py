@@ -63,8 +63,6 @@ def cmd_reproduce(args, say):
     from jaxsiren.report import reproduce
 
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"output directory {out} is a file")
     progress, bars = _progress_bars(args.quiet)
     t0 = time.perf_counter()
     res = reproduce(out, fast=args.fast, seed=args.seed, progress=progress)

@@ -85,10 +85,6 @@ def _build(log_amp, log_scale, z, sigma, kernel, derivative):
     return tinygp.GaussianProcess(base, z, diag=sigma**2)
 
 
-def _residual(fit_or_z, y, mean, scale):
-    return y if mean is None else y - mean(fit_or_z) / scale
-
-
 @eqx.filter_jit
 def _train(z, y, sigma, init, kernel):
     def nll(p, _):
@@ -116,7 +112,7 @@ def fit_gp(z, y, sigma, *, kernel: str = "squared_exponential", mean=None, n_sta
     if not bool(jnp.all(sigma > 0)):
         raise ValueError("sigma must be > 0 for every datum")
     scale = float(jnp.max(jnp.abs(y)))
-    ys = _residual(z, y, mean, 1.0) / scale
+    ys = (y if mean is None else y - mean(z)) / scale
     ss = sigma / scale
     guess = np.array(
         [np.log((float(ys.max()) - float(ys.min())) / 2), np.log((float(z.max()) - float(z.min())) / 2)]

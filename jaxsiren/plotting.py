@@ -4,14 +4,14 @@ Each ``plot_*`` function takes a result object and returns a matplotlib Figure; 
 writes it as PNG and PDF atomically (a temporary file renamed into place).
 """
 
-import os
-import tempfile
 from pathlib import Path
 
 # No matplotlib.use(): choosing the backend is the user's (a notebook keeps its own); on a
 # machine without a display matplotlib falls back to Agg by itself.
 import matplotlib.pyplot as plt
 import numpy as np
+
+from jaxsiren._io import atomic_write
 
 _COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "black")
 
@@ -23,15 +23,9 @@ def save(fig, stem: str | Path, formats=("png", "pdf"), dpi: int = 150) -> list[
     written = []
     for fmt in formats:
         target = stem.with_suffix(f".{fmt}")
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=f".{fmt}")
-        os.close(fd)
-        try:
-            fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight")
-            os.replace(tmp, target)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        written.append(target)
+        written.append(
+            atomic_write(target, lambda f, fmt=fmt: fig.savefig(f, format=fmt, dpi=dpi, bbox_inches="tight"))
+        )
     plt.close(fig)
     return written
 

@@ -8,9 +8,7 @@ seed and wall time per stage). Files appear complete or not at all.
 
 import json
 import math
-import os
 import platform
-import tempfile
 import time
 from contextlib import contextmanager
 from importlib.metadata import version
@@ -20,6 +18,7 @@ import jax
 import numpy as np
 
 from jaxsiren import pipeline, plotting
+from jaxsiren._io import atomic_write
 from jaxsiren.catalog import write_catalog
 from jaxsiren.config import preset
 
@@ -59,16 +58,8 @@ def _clean(x):
     return x
 
 
-def _atomic_text(path: Path, text: str) -> Path:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+def _write_text(path: Path, text: str) -> Path:
+    return atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def reproduce(
@@ -201,8 +192,8 @@ def reproduce(
         iota = {k: (cats[f"{k}-jet"], cats[k]) for k in ("B", "D")}
         fig(plotting.plot_error_pairs(iota, labels=("iota prior", "v prior")), "error_v_iota_BD")
     results = _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall)
-    _atomic_text(out / "results.json", json.dumps(_clean(results), indent=1))
-    _atomic_text(out / "REPORT.md", render_report(results))
+    _write_text(out / "results.json", json.dumps(_clean(results), indent=1))
+    _write_text(out / "REPORT.md", render_report(results))
     return results
 
 
