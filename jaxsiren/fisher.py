@@ -17,7 +17,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren.network import DEFAULT_CHUNK, Network, as_batch, whitened_strain
+from jaxsiren._chunks import DEFAULT_CHUNK, map_chunks, to_device
+from jaxsiren.network import Network, as_batch, whitened_strain
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
@@ -71,7 +72,9 @@ def with_parameters(ev: SourceParams, wrt: tuple[str, ...], values) -> SourcePar
     return ev
 
 
-def _fisher_one(ev, net, wrt, earth_rotation):
+def event_fisher(ev: SourceParams, net: Network, wrt: tuple[str, ...], earth_rotation: bool = True):
+    """The (k, k) Fisher matrix of one event (scalar fields) over `wrt`: pure, for vmap/grad."""
+
     def strains(theta):
         return whitened_strain(with_parameters(ev, wrt, theta), net, earth_rotation).reshape(-1)
 
@@ -79,9 +82,9 @@ def _fisher_one(ev, net, wrt, earth_rotation):
     return jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))
 
 
-@eqx.filter_jit
-def _fisher_batch(ev, net, wrt, earth_rotation, chunk_size):
-    return jax.lax.map(lambda e: _fisher_one(e, net, wrt, earth_rotation), ev, batch_size=chunk_size)
+def _fisher_chunk(ev, shared):
+    net, wrt, earth_rotation = shared
+    return jax.vmap(lambda e: event_fisher(e, net, wrt, earth_rotation))(ev)
 
 
 def fisher_matrix(
@@ -96,7 +99,8 @@ def fisher_matrix(
 
     The default is the paper's (d_L [Mpc], v) block. ``earth_rotation=False`` holds the
     detectors at their orientation at t_c (the paper's simplified regime). Events run
-    in chunks of `chunk_size` (peak memory ~ chunk * n_det * n_freq * k complex numbers).
+    through one compiled program of `chunk_size` events (peak memory ~ chunk * n_det *
+    n_freq * k complex numbers), reused for any batch size and any detector angles.
     Concrete inputs are validated first.
     """
     require_x64("jaxsiren.fisher_matrix")
@@ -104,8 +108,8 @@ def fisher_matrix(
     if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
         ev.validate()
     flat, shape = as_batch(ev)
-    fim = _fisher_batch(flat, net, wrt, bool(earth_rotation), int(chunk_size))
-    return fim.reshape(*shape, len(wrt), len(wrt))
+    fim = map_chunks(_fisher_chunk, flat, (net, wrt, bool(earth_rotation)), int(chunk_size))
+    return to_device(fim.reshape(*shape, len(wrt), len(wrt)))
 
 
 class Inverse(eqx.Module):

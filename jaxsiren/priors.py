@@ -23,6 +23,7 @@ from jax.scipy.special import log_ndtr
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
+from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, map_chunks, to_device
 from jaxsiren._quadrature import gauss_legendre
 
 # Physical range of v used by the posterior (the paper's positive-v convention).
@@ -181,6 +182,9 @@ def _v_moments_quadrature(kappa, v0, prior, lo, hi, n_nodes):
     return mean, var
 
 
+METHODS = ("posterior", "gaussian")
+
+
 def distance_error(
     fim: Float[ArrayLike, "*n 2 2"],
     dl: Float[ArrayLike, "*n"],
@@ -191,6 +195,7 @@ def distance_error(
     v_range: tuple[float, float] = V_RANGE,
     quadrature: bool | None = None,
     n_nodes: int = N_POSTERIOR_NODES,
+    chunk_size: int = DEFAULT_CHUNK,
 ) -> DistanceError:
     """Instrumental d_L error of each event from its (d_L, v) Fisher block `fim`.
 
@@ -201,12 +206,25 @@ def distance_error(
     priors, quadrature otherwise).
 
     Never NaN: where Fisher plus prior is singular (v = 1 without a prior, method
-    "gaussian"), sigma is +inf and `singular` is True.
+    "gaussian"), sigma is +inf and `singular` is True. The batch runs through one
+    compiled program of `chunk_size` events; a new sigma_v reuses it.
     """
     prior = FlatPrior() if prior is None else prior
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    lo, hi = (float(x) for x in v_range)
+    if not -1.0 <= lo < hi <= 1.0:
+        raise ValueError(f"v_range must satisfy -1 <= lo < hi <= 1, got {v_range}")
+    (fim, v), shape = broadcast_flat([fim, v], [2, 0])
+    options = (method, quadrature, int(n_nodes))
+    out = map_chunks(_distance_error_chunk, (fim, v), (prior, (lo, hi), options), int(chunk_size))
+    return jax.tree.map(lambda x: to_device(x.reshape(shape)), out)
+
+
+def _distance_error_chunk(batch, shared) -> DistanceError:
+    fim, v0 = batch
+    prior, (lo, hi), (method, quadrature, n_nodes) = shared
     g_dd, g_dv, g_vv = _blocks(fim)
-    dl = jnp.asarray(dl, dtype=float)
-    v0 = jnp.broadcast_to(jnp.asarray(v, dtype=float), g_dd.shape)
     gauss = prior.gaussian_in_v(v0)
     if method == "gaussian":
         if gauss is None:
@@ -220,11 +238,6 @@ def distance_error(
         # Mean shift: Sigma (0, p (m - v0)); its d_L component.
         bias = jnp.where(singular, 0.0, -g_dv / safe_det * p * (m - v0))
         return DistanceError(sigma=jnp.sqrt(var), bias=bias, singular=singular)
-    if method != "posterior":
-        raise ValueError(f"method must be 'posterior' or 'gaussian', got {method!r}")
-    lo, hi = v_range
-    if not -1.0 <= lo < hi <= 1.0:
-        raise ValueError(f"v_range must satisfy -1 <= lo < hi <= 1, got {v_range}")
     kappa = jnp.maximum(g_vv - g_dv**2 / g_dd, 0.0)  # Schur complement; >= 0 up to round-off
     use_quad = gauss is None if quadrature is None else quadrature
     if use_quad:

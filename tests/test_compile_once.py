@@ -1,0 +1,104 @@
+"""One compiled program per network structure: new batch sizes and new values of continuous
+parameters (a detector's angle, a prior's sigma_v) reuse it (issue 14).
+
+Compilations are counted from JAX's own monitoring events ("backend compile" is recorded
+once per XLA executable built), so eager helper ops that compile behind the scenes count
+too. Inputs are numpy arrays, sliced on the host, so the test itself compiles nothing.
+"""
+
+import contextlib
+
+import equinox as eqx
+import jax
+import numpy as np
+import pytest
+
+import jaxsiren as js
+
+COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+_EVENTS: list[str] = []
+jax.monitoring.register_event_duration_secs_listener(
+    lambda event, secs, **kw: _EVENTS.append(event) if event == COMPILE_EVENT else None
+)
+
+
+@contextlib.contextmanager
+def count_compiles():
+    start = len(_EVENTS)
+    box = []
+    yield box
+    box.append(len(_EVENTS) - start)
+
+
+@pytest.fixture(scope="module")
+def pool(cosmo):
+    rng = np.random.default_rng(11)
+    n = 2000
+    z = rng.uniform(0.05, 3.0, n)
+    return js.SourceParams(
+        mc=1.2 * (1 + z),
+        eta=np.full(n, 0.2495),
+        dl=np.asarray(js.luminosity_distance(cosmo, z)),
+        theta=np.arccos(rng.uniform(-1, 1, n)),
+        phi=rng.uniform(0, 2 * np.pi, n),
+        psi=rng.uniform(0, np.pi, n),
+        v=1 - np.abs(rng.normal(0, 0.05, n)),
+        tc=rng.uniform(0, 86164.0, n),
+        phic=rng.uniform(0, 2 * np.pi, n),
+    )
+
+
+def take(pool, a, b):
+    return jax.tree.map(lambda x: x[a:b], pool)
+
+
+@pytest.fixture(scope="module")
+def net_et_small():
+    # A small grid keeps each compile short; the structure (3 detectors) is ET's.
+    return js.network("ET", n_freq=41)
+
+
+def test_one_compile_for_every_batch_size(pool, net_et_small):
+    js.fisher_matrix(take(pool, 0, 1000), net_et_small)  # compiles the chunk program
+    with count_compiles() as n:
+        out = {m: np.asarray(js.fisher_matrix(take(pool, 0, m), net_et_small)) for m in (1001, 1002, 2000)}
+        rho = {m: np.asarray(js.snr(take(pool, 0, m), net_et_small)) for m in (1000, 1001, 1002, 2000)}
+    # snr's own chunk program is the one new executable.
+    assert n[0] == 1
+    # An event's result does not depend on the batch it came in (bit for bit).
+    np.testing.assert_array_equal(out[1001][:1000], out[2000][:1000])
+    np.testing.assert_array_equal(
+        out[1002][3:], np.asarray(js.fisher_matrix(take(pool, 3, 1002), net_et_small))
+    )
+    np.testing.assert_array_equal(rho[1000], rho[2000][:1000])
+
+
+def test_one_compile_for_detector_angles_and_sigma_v(pool, net_et_small):
+    ev = take(pool, 0, 500)
+    fim = js.fisher_matrix(ev, net_et_small)
+    js.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(0.05))
+    with count_compiles() as n:
+        results = []
+        for gamma in (0.1, 0.7, 1.3):  # a plain Python float set with tree_at
+            rotated = eqx.tree_at(lambda nw: nw.detectors[0].gamma, net_et_small, gamma)
+            results.append(np.asarray(js.fisher_matrix(ev, rotated)))
+        for lat in (0.2, -0.4):
+            moved = eqx.tree_at(lambda nw: nw.detectors[1].latitude, net_et_small, lat)
+            js.snr(ev, moved)
+        errs = [
+            np.asarray(js.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(s)).sigma)
+            for s in (0.1, 0.01, 0.003)
+        ]
+    assert n[0] == 0
+    # The values did change: the program is reused with new inputs, not with stale ones.
+    assert not np.allclose(results[0], results[1])
+    assert errs[0].mean() > errs[1].mean() > errs[2].mean()
+
+
+def test_small_batches_share_a_few_programs(pool, net_et_small):
+    # Below chunk_size the chunk is the next power of two (>= 8): sizes 9..16 share one.
+    js.snr(take(pool, 0, 9), net_et_small)
+    with count_compiles() as n:
+        for m in (10, 13, 16):
+            js.snr(take(pool, 0, m), net_et_small)
+    assert n[0] == 0
