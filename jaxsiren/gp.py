@@ -242,20 +242,39 @@ def first_crossing(z, g) -> float:
     return float(sol.value)
 
 
-def depth_of_precision(h: HubbleReconstruction, target: float = 0.1) -> float:
-    """The redshift where sigma_H/H first reaches `target` (paper: 10%)."""
-    return first_crossing(h.z, np.asarray(h.sigma / h.H) - target)
+def depth_of_precision(h: HubbleReconstruction, target: float = 0.1, z_from: float | None = None) -> float:
+    """The redshift up to which H(z) is reconstructed to better than `target` (paper: 10%).
+
+    Definition: the first *upward* crossing of sigma_H/H through `target` after the
+    reconstruction has come inside the data, i.e. after the first grid point at
+    z >= `z_from` (the lowest datum; default the grid's start) where sigma_H/H < target.
+    Below the lowest event the GP extrapolates and sigma_H/H can exceed the target near
+    z = 0; the downward crossing there is not the depth. NaN if sigma_H/H never gets below
+    `target` in the data; the grid's end if it stays below up to there (a lower bound).
+    """
+    z = np.asarray(h.z)
+    g = np.asarray(h.sigma / h.H) - target
+    z_from = z[0] if z_from is None else float(z_from)
+    good = np.nonzero((z >= z_from) & (g < 0))[0]
+    if good.size == 0:
+        return float("nan")
+    above = np.nonzero(g[good[0] :] >= 0)[0]
+    if above.size == 0:
+        return float(z[-1])
+    j = int(good[0] + above[0])
+    return first_crossing(z[j - 1 : j + 1], g[j - 1 : j + 1])
 
 
-def departure_redshift(h: HubbleReconstruction, h_model, z_max: float | None = None) -> float:
+def departure_redshift(h: HubbleReconstruction, h_model, z_max: float | None = None, z_from=None) -> float:
     """The redshift beyond which the model H(z) stays outside the 1-sigma band (up to z_max).
 
     Brief excursions at low z, where a realisation grazes the band's edge, do not count:
-    this is the last entry into "outside" before z_max (default: the 10%-precision depth,
-    or the grid's end). NaN if the model is inside the band at z_max.
+    this is the last entry into "outside" before z_max (default: the 10%-precision depth
+    `depth_of_precision(h, z_from=z_from)`, or the grid's end). NaN if the model is inside
+    the band at z_max.
     """
     z = np.asarray(h.z)
-    z_max = depth_of_precision(h) if z_max is None else z_max
+    z_max = depth_of_precision(h, z_from=z_from) if z_max is None else z_max
     z_max = z[-1] if not np.isfinite(z_max) else z_max
     g = np.abs(np.asarray(h_model) - np.asarray(h.H)) - np.asarray(h.sigma)
     keep = z <= z_max

@@ -10,6 +10,7 @@ import json
 import math
 import platform
 import time
+import warnings
 from contextlib import contextmanager
 from importlib.metadata import version
 from pathlib import Path
@@ -125,11 +126,16 @@ def reproduce(
                 )
         report("scatter", total, total)
     # 3. Lambda-CDM: Fisher, subsets, NUTS.
-    lcdm = {}
+    lcdm, run_warnings = {}, []
     with stage("lcdm"):
         for i, k in enumerate(PAPER_CONFIGS):
             report("lcdm", i, 4)
-            lcdm[k] = pipeline.lcdm_analysis(cats[k], cfg_of(k), n_resample=st.n_resample, nuts=st.nuts)
+            # A chain that does not converge is reported as such (Posterior.converged and the
+            # report's table), not a reason to abandon the run: keep its warning as a record.
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", RuntimeWarning)
+                lcdm[k] = pipeline.lcdm_analysis(cats[k], cfg_of(k), n_resample=st.n_resample, nuts=st.nuts)
+            run_warnings += [f"{k}: {w.message}" for w in caught]
         report("lcdm", 4, 4)
     # 4. GP H(z) and OHD.
     gps = {}
@@ -192,6 +198,7 @@ def reproduce(
         iota = {k: (cats[f"{k}-jet"], cats[k]) for k in ("B", "D")}
         fig(plotting.plot_error_pairs(iota, labels=("iota prior", "v prior")), "error_v_iota_BD")
     results = _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall)
+    results["warnings"] = run_warnings
     _write_text(out / "results.json", json.dumps(_clean(results), indent=1))
     _write_text(out / "REPORT.md", render_report(results))
     return results

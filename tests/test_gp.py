@@ -112,3 +112,34 @@ def test_bad_inputs():
         gp.fit_gp([0, 1, 2], [1, 2, 3], [1, 0, 1])
     with pytest.raises(ValueError, match="1-D"):
         gp.fit_gp([0, 1], [1, 2], [1, 1])
+
+
+def test_depth_is_the_upward_crossing_inside_the_data():
+    # sigma_H/H: 13.4% at z = 0 (extrapolation below the lowest event at z = 0.2), under 10%
+    # inside the data, back above 10% at z = 3 (the depth), as preset A with seed 4 was.
+    z = np.linspace(0.0, 4.0, 401)
+    rel = 0.06 + 0.074 * np.exp(-z / 0.05) + 0.04 * ((z - 1.0) / 2.0) ** 2 * (z > 1.0)
+    h = gp.HubbleReconstruction(z=jnp.asarray(z), H=jnp.ones_like(z), sigma=jnp.asarray(rel), cov=None)
+    assert rel[0] > 0.1
+    assert gp.depth_of_precision(h, z_from=0.2) == pytest.approx(3.0, abs=1e-6)
+    # The old "first sign change" would have been the downward crossing near z = 0.
+    assert gp.first_crossing(z, rel - 0.1) < 0.1
+    assert np.isnan(gp.depth_of_precision(gp.HubbleReconstruction(z=h.z, H=h.H, sigma=h.sigma + 1, cov=None)))
+
+
+def test_depth_on_a_catalog_whose_gp_is_poor_at_low_z():
+    # No event below z = 0.6: the GP's H(z) is uncertain at z -> 0 (15%); the depth must
+    # come from the upward crossing at high z, where the 5% distances run out (2.92).
+    cosmo = js.FlatLambdaCDM(H0=67.8, Om=0.308)
+    rng = np.random.default_rng(2)
+    z = np.sort(rng.uniform(0.6, 3.0, 200))
+    dl = np.asarray(js.luminosity_distance(cosmo, z))
+    sig = 0.05 * dl
+    fit = gp.fit_gp(z, dl + sig * rng.normal(size=z.size), sig, n_starts=1)
+    zg = np.linspace(0.0, 3.0, 121)
+    h = gp.hubble_from_distances(gp.reconstruct(fit, zg))
+    rel = np.asarray(h.sigma / h.H)
+    assert rel[0] > 0.1  # poor at z -> 0
+    depth = gp.depth_of_precision(h, z_from=z.min())
+    assert gp.first_crossing(zg, rel - 0.1) < z.min() < 2.5 < depth < 3.0
+    np.testing.assert_array_less(rel[(zg > z.min()) & (zg < depth)], 0.1)
