@@ -10,11 +10,118 @@ import math
 import tomllib
 from pathlib import Path
 
-NETWORKS = ("ET", "ET+CE")
+# Named networks, sites and curves (jaxsiren.network.NETWORKS, detectors.SITES,
+# psd.BUILTIN_CURVES: kept equal by tests/test_config.py, since this module imports no JAX).
+NETWORKS = ("ET", "ET+CE", "ET-2L", "ET-2L-45", "ET-2L+CE", "ET-2L-45+CE", "ET-Sardinia",
+            "ET-Meuse-Rhine", "ET-Sardinia+CE", "ET-Meuse-Rhine+CE", "HLVKI+")  # fmt: skip
+SITES = ("ET", "CE-USA", "CE-AUS", "ET-Sardinia", "ET-Meuse-Rhine", "ET-Lusatia", "LIGO-Hanford",
+         "LIGO-Livingston", "LIGO-India", "Virgo", "KAGRA")  # fmt: skip
+CURVES = ("ET-D", "CE2-40-CBO", "ET-10-XYL", "ET-15-XYL", "CE-40", "CE-20", "A+", "A#", "V+", "K+",
+          "Voyager-CBO")  # fmt: skip
+SHAPES = ("L", "triangle")
 PRIORS = ("face_on", "measured_v", "jet")
 SFRS = ("fiducial", "kistler", "hopkins")
 METHODS = ("posterior", "gaussian")
-DEFAULT_THRESHOLDS = {"ET+CE": 12.0, "ET": 8.0}  # paper Sec. 2.4
+# Paper Sec. 2.4: 8 for ET alone, 12 for ET+CE; ET-like networks 8, with CE (or 2G) 12.
+DEFAULT_THRESHOLDS = {n: (12.0 if "CE" in n or n == "HLVKI+" else 8.0) for n in NETWORKS}
+
+
+def _number(where: str, x, lo: float, hi: float) -> float:
+    if not isinstance(x, int | float) or isinstance(x, bool) or math.isnan(x) or not (lo <= x <= hi):
+        raise ValueError(f"{where} must be a number in [{lo}, {hi}], got {x!r}")
+    return float(x)
+
+
+@dataclasses.dataclass(frozen=True)
+class DetectorSpec:
+    """One entry of ``[[network.detector]]``: a named site, or a vertex and orientation.
+
+    Angles in degrees (TOML is for people); `curve` is a shipped curve's name or the path
+    of a two-column ``f[Hz] ASD`` file. Given a `site`, the other fields override it.
+    """
+
+    site: str | None = None
+    name: str | None = None
+    latitude: float | None = None
+    longitude: float | None = None
+    gamma: float | None = None
+    """Arm l from local East towards North [deg]."""
+    shape: str | None = None
+    """"L" or "triangle"."""
+    curve: str | None = None
+    noise_scale: float = 1.0
+    """S_n -> noise_scale^2 S_n."""
+
+    def validate(self, where: str) -> "DetectorSpec":
+        if self.site is not None and self.site not in SITES:
+            raise ValueError(f"{where}.site must be one of {SITES}, got {self.site!r}")
+        if self.site is None:
+            missing = [
+                k for k in ("latitude", "longitude", "gamma", "shape", "curve") if getattr(self, k) is None
+            ]
+            if missing:
+                raise ValueError(f"{where}: give a site, or all of latitude, longitude, gamma, shape, curve "
+                                 f"(missing {missing})")  # fmt: skip
+        if self.latitude is not None:
+            _number(f"{where}.latitude [deg]", self.latitude, -90.0, 90.0)
+        if self.longitude is not None:
+            _number(f"{where}.longitude [deg]", self.longitude, -360.0, 360.0)
+        if self.gamma is not None:
+            _number(f"{where}.gamma [deg]", self.gamma, -720.0, 720.0)
+        if self.shape is not None and self.shape not in SHAPES:
+            raise ValueError(f"{where}.shape must be one of {SHAPES}, got {self.shape!r}")
+        if self.curve is not None:
+            is_file = isinstance(self.curve, str) and (
+                self.curve.endswith((".txt", ".csv", ".dat")) or "/" in self.curve
+            )
+            if not isinstance(self.curve, str) or (self.curve not in CURVES and not is_file):
+                raise ValueError(f"{where}.curve must be one of {CURVES} or a file path, got {self.curve!r}")
+            if is_file and not Path(self.curve).is_file():
+                raise ValueError(f"{where}.curve: no noise-curve file {self.curve}")
+        _number(f"{where}.noise_scale", self.noise_scale, 1e-3, 1e3)
+        return self
+
+    def to_dict(self) -> dict:
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkSpec:
+    """A user's network: ``[network]`` with ``name``, ``f_lower`` [Hz] and ``[[network.detector]]``."""
+
+    detector: tuple[DetectorSpec, ...]
+    name: str = "custom"
+    f_lower: float = 1.0
+
+    def __post_init__(self):
+        if not self.detector:
+            raise ValueError("network.detector must list at least one detector")
+        for i, d in enumerate(self.detector):
+            d.validate(f"network.detector[{i}]")
+        _number("network.f_lower [Hz]", self.f_lower, 0.1, 100.0)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "NetworkSpec":
+        known = {"name", "f_lower", "detector"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown network key(s) {unknown}; known keys are {sorted(known)}")
+        dets = data.get("detector", ())
+        if not isinstance(dets, list | tuple):
+            raise ValueError("network.detector must be a list of tables ([[network.detector]])")
+        specs = []
+        fields = {f.name for f in dataclasses.fields(DetectorSpec)}
+        for i, d in enumerate(dets):
+            bad = sorted(set(d) - fields) if isinstance(d, dict) else None
+            if bad is None or bad:
+                raise ValueError(
+                    f"network.detector[{i}]: unknown key(s) {bad}; known keys are {sorted(fields)}"
+                )
+            specs.append(DetectorSpec(**d))
+        return cls(detector=tuple(specs), **{k: data[k] for k in ("name", "f_lower") if k in data})
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "f_lower": self.f_lower, "detector": [d.to_dict() for d in self.detector]}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -22,8 +129,8 @@ class Configuration:
     """One simulated catalog and its analysis."""
 
     name: str
-    network: str = "ET+CE"
-    """"ET" (3 interferometers) or "ET+CE" (5)."""
+    network: "str | NetworkSpec" = "ET+CE"
+    """A named network (`NETWORKS`: "ET", "ET+CE", "ET-2L", ...) or a `NetworkSpec`."""
     sigma_v: float = 0.05
     """Width of the Gaussian prior on v = cos(iota) (face_on, measured_v)."""
     prior: str = "face_on"
@@ -54,7 +161,13 @@ class Configuration:
 
         if not isinstance(self.name, str) or not self.name:
             raise bad("name", "a non-empty string")
-        for field, allowed in (("network", NETWORKS), ("prior", PRIORS), ("sfr", SFRS), ("method", METHODS)):
+        if isinstance(self.network, dict):
+            object.__setattr__(self, "network", NetworkSpec.from_dict(self.network))
+        if not isinstance(self.network, NetworkSpec) and self.network not in NETWORKS:
+            raise bad("network", f"one of {NETWORKS} or a [network] table with [[network.detector]] entries")
+        if isinstance(self.network, NetworkSpec) and self.snr_threshold is None:
+            raise ValueError("snr_threshold is required with a custom network (named ones have defaults)")
+        for field, allowed in (("prior", PRIORS), ("sfr", SFRS), ("method", METHODS)):
             if getattr(self, field) not in allowed:
                 raise bad(field, f"one of {allowed}")
         ranges = {
@@ -86,7 +199,7 @@ class Configuration:
 
     @property
     def threshold(self) -> float:
-        return self.snr_threshold if self.snr_threshold is not None else DEFAULT_THRESHOLDS[self.network]
+        return self.snr_threshold if self.snr_threshold is not None else DEFAULT_THRESHOLDS[self.network_name]
 
     @property
     def jet_width(self) -> float:
@@ -104,19 +217,36 @@ class Configuration:
             raise ValueError(f"unknown configuration key(s) {unknown}; known keys are {sorted(known)}")
         return cls(**data)
 
+    @property
+    def network_name(self) -> str:
+        return self.network.name if isinstance(self.network, NetworkSpec) else self.network
+
     def to_dict(self) -> dict:
-        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+        out = {k: getattr(self, k) for k in (f.name for f in dataclasses.fields(self))}
+        if isinstance(self.network, NetworkSpec):
+            out["network"] = self.network.to_dict()
+        return {k: v for k, v in out.items() if v is not None}
 
     def to_toml(self) -> str:
-        lines = []
+        lines, tables = [], []
         for k, v in self.to_dict().items():
-            if isinstance(v, bool):
-                lines.append(f"{k} = {'true' if v else 'false'}")
-            elif isinstance(v, str):
-                lines.append(f'{k} = "{v}"')
-            else:
-                lines.append(f"{k} = {v!r}")
-        return "\n".join(lines) + "\n"
+            if isinstance(v, dict):  # the [network] table goes last
+                tables.append("\n[network]")
+                tables += [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items() if kk != "detector"]
+                for d in v["detector"]:
+                    tables.append("\n[[network.detector]]")
+                    tables += [f"{kk} = {_toml_value(vv)}" for kk, vv in d.items()]
+                continue
+            lines.append(f"{k} = {_toml_value(v)}")
+        return "\n".join(lines + tables) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(v)
 
 
 def load_configuration(path: str | Path) -> Configuration:

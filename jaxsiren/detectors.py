@@ -16,12 +16,14 @@ With this choice $\psi \to \psi + \pi/2$ flips the sign of both patterns and
 $\psi \to \psi + \pi$ leaves them unchanged.
 """
 
+import dataclasses
 import math
 
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from jaxsiren._checks import check_range
 from jaxsiren.constants import OMEGA_EARTH_RAD_S, R_EARTH_S
 from jaxsiren.psd import NoiseCurve, noise_curve
 
@@ -39,6 +41,8 @@ class Detector(eqx.Module):
     zeta: float
     """Opening angle between the arms [rad] (pi/2 for L-shaped, pi/3 for ET)."""
     noise: NoiseCurve
+    noise_scale: float = 1.0
+    """Amplitude scale a of the noise: S_n -> a^2 S_n (a design knob; 1 is the curve as shipped)."""
 
 
 def _site_basis(det: Detector, t: Float[ArrayLike, "*t"]):
@@ -57,8 +61,9 @@ def arm_vectors(det: Detector, t: Float[ArrayLike, "*t"] = 0.0):
     """Unit vectors of arms l and m at time t [s], each of shape (*t, 3)."""
     _, e_e, e_n = _site_basis(det, t)
     g2 = det.gamma + det.zeta
-    l_arm = math.cos(det.gamma) * e_e + math.sin(det.gamma) * e_n
-    m_arm = math.cos(g2) * e_e + math.sin(g2) * e_n
+    # jnp (not math) so gamma and zeta may be traced: jit inputs and design gradients.
+    l_arm = jnp.cos(det.gamma)[..., None] * e_e + jnp.sin(det.gamma)[..., None] * e_n
+    m_arm = jnp.cos(g2)[..., None] * e_e + jnp.sin(g2)[..., None] * e_n
     return l_arm, m_arm
 
 
@@ -116,6 +121,126 @@ def antenna_pattern(
     f_plus = 0.5 * (lx**2 - ly**2 - mx**2 + my**2)
     f_cross = lx * ly - mx * my
     return f_plus, f_cross
+
+
+# --- Named sites ---------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Site:
+    """A detector site and orientation: vertex latitude/longitude and arm angle, in degrees.
+
+    `gamma_deg` is the angle of arm l from local East towards North; arm m is at
+    gamma + zeta (L: zeta = 90, triangle: 60, arms l, m of the first interferometer).
+    """
+
+    latitude_deg: float
+    longitude_deg: float
+    gamma_deg: float
+    shape: str
+    """"L" (one L-shaped interferometer) or "triangle" (three V's, zeta = 60 deg)."""
+    curve: str
+    """Default noise curve (a name of `jaxsiren.psd.BUILTIN_CURVES`)."""
+    source: str
+
+
+def _lal(lat_rad, lon_rad, x_azimuth_rad):
+    # LALSuite LALDetectors.h gives the x-arm azimuth clockwise from North; ours is the
+    # angle from East towards North (gamma = pi/2 - azimuth), and y = x + 90 deg (zeta).
+    return math.degrees(lat_rad), math.degrees(lon_rad), math.degrees(math.pi / 2 - x_azimuth_rad)
+
+
+SITES: dict[str, Site] = {
+    # The paper's Table 1 (= gwbench 0.8.9 built-in locations ET1, C, S; physics_facts.md 5).
+    "ET": Site(*map(math.degrees, (0.76151183984, 0.18333805213, math.pi - 0.33916285222)),
+               "triangle", "ET-D", "paper Table 1 (gwbench ET1: the Virgo site placeholder)"),
+    "CE-USA": Site(math.degrees(0.764918), math.degrees(-1.9691740), 0.0, "L", "CE2-40-CBO",
+                   "paper Table 1 (gwbench C, Idaho)"),
+    "CE-AUS": Site(math.degrees(-0.593412), math.degrees(2.5307270), 45.0, "L", "CE2-40-CBO",
+                   "paper Table 1 (gwbench S, New South Wales)"),
+    # ET candidate sites. Sardinia (Sos Enattos) and Meuse-Rhine: GWFAST 1.1.2 ETS/ETMR and
+    # gwbench 0.8.9 ETS/ETN (the same points). Orientation 0 (arm l along East) is our
+    # choice for the triangles; for 2L see `et_2l`.
+    "ET-Sardinia": Site(math.degrees(0.70714923527), math.degrees(0.1643518379), 0.0, "triangle",
+                        "ET-10-XYL", "GWFAST ETS / gwbench ETS (Sos Enattos)"),
+    "ET-Meuse-Rhine": Site(math.degrees(0.8852843261164), math.degrees(0.1033331879917), 0.0, "triangle",
+                           "ET-10-XYL", "GWFAST ETMR / gwbench ETN"),
+    # Lusatia: no vertex has been published; the town centre of Wittichenau, beside the
+    # Hoske exploratory borehole (einstein-teleskop.de), good to ~10 km.
+    "ET-Lusatia": Site(51.3853, 14.2437, 0.0, "triangle", "ET-10-XYL",
+                       "approximate: Wittichenau (Hoske borehole); no official vertex"),
+    # 2G sites, LALSuite lal/lib/tools/LALDetectors.h (vertex and x-arm azimuth, radians).
+    "LIGO-Hanford": Site(*_lal(0.81079526383, -2.08405676917, 5.65487724844), "L", "A+",
+                         "LALDetectors.h LHO_4k"),
+    "LIGO-Livingston": Site(*_lal(0.53342313506, -1.58430937078, 4.40317772346), "L", "A+",
+                            "LALDetectors.h LLO_4k"),
+    "LIGO-India": Site(*_lal(0.34231676739, 1.34444215058, 5.80120119264), "L", "A+",
+                       "LALDetectors.h LIO_4k (LAL: hypothetical, not the actual site)"),
+    "Virgo": Site(*_lal(0.76151183984, 0.18333805213, 0.33916285222), "L", "V+", "LALDetectors.h VIRGO"),
+    "KAGRA": Site(*_lal(0.6355068497, 2.396441015, 1.054113), "L", "K+",
+                  "LALDetectors.h KAGRA (arm tilts ignored)"),
+}  # fmt: skip
+
+SHAPES = {"L": math.pi / 2, "triangle": math.pi / 3}
+
+
+def l_shaped(name: str, latitude, longitude, gamma, curve: NoiseCurve, noise_scale=1.0) -> Detector:
+    """An L-shaped interferometer (zeta = pi/2) at a vertex; angles in rad."""
+    return Detector(name, longitude, latitude, gamma, math.pi / 2, curve, noise_scale)
+
+
+def triangle(
+    name: str, latitude, longitude, gamma, curve: NoiseCurve, noise_scale=1.0
+) -> tuple[Detector, ...]:
+    """Three co-located V-shaped interferometers (zeta = pi/3) at gamma, gamma + 2pi/3, gamma + 4pi/3 [rad].
+
+    Names are `name` + 1, 2, 3. (Co-located: the few-km offsets of the corner stations
+    are below the quadrature's timing resolution for BNS.)
+    """
+    return tuple(
+        Detector(f"{name}{k + 1}", longitude, latitude, gamma + 2.0 * math.pi * k / 3.0, math.pi / 3, curve,
+                 noise_scale)
+        for k in range(3)
+    )  # fmt: skip
+
+
+def site_detectors(
+    site: str | Site, *, name: str | None = None, curve: NoiseCurve | None = None, **override
+) -> tuple[Detector, ...]:
+    """The interferometers of a named site (`SITES`) or a `Site`; `override` replaces any of
+    latitude_deg, longitude_deg, gamma_deg, shape, and `curve` the default noise curve."""
+    if isinstance(site, str):
+        if site not in SITES:
+            raise ValueError(f"unknown site {site!r}; named sites are {sorted(SITES)}")
+        name = site if name is None else name
+        site = SITES[site]
+    site = dataclasses.replace(site, **override)
+    if site.shape not in SHAPES:
+        raise ValueError(f"shape must be one of {sorted(SHAPES)}, got {site.shape!r}")
+    check_range("latitude [deg]", site.latitude_deg, -90.0, 90.0)
+    check_range("longitude [deg]", site.longitude_deg, -360.0, 360.0)
+    curve = noise_curve(site.curve) if curve is None else curve
+    geo = (math.radians(site.latitude_deg), math.radians(site.longitude_deg), math.radians(site.gamma_deg))
+    name = name or "det"
+    if site.shape == "L":
+        return (l_shaped(name, *geo, curve),)
+    return triangle(name, *geo, curve)
+
+
+def et_2l(angle_deg: float = 0.0, curve: NoiseCurve | None = None) -> tuple[Detector, ...]:
+    """ET as two 15 km L's, Sardinia and Meuse-Rhine (Branchesi et al. 2023, arXiv:2303.15923).
+
+    As GWFAST 1.1.2 encodes them (ETSL, ETMRLpar, ETMRL45d): arm bisectors at 45 deg from
+    local East at Sardinia and at 45 + `angle_deg` at Meuse-Rhine ("aligned": 0, or 45).
+    Noise: ET-15-XYL (one 15 km L of the ET 2020 xylophone design).
+    """
+    curve = noise_curve("ET-15-XYL") if curve is None else curve
+    s, m = SITES["ET-Sardinia"], SITES["ET-Meuse-Rhine"]
+    rad = math.radians
+    return (
+        l_shaped("ET-L-Sardinia", rad(s.latitude_deg), rad(s.longitude_deg), 0.0, curve),
+        l_shaped("ET-L-Meuse-Rhine", rad(m.latitude_deg), rad(m.longitude_deg), rad(angle_deg), curve),
+    )
 
 
 # Paper Table 1 = gwbench built-in sites ET1, C, S (more digits there; physics_facts.md 5).

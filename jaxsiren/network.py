@@ -29,7 +29,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren.detectors import Detector, cosmic_explorer, et_triangle
+from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, map_chunks, to_device
+from jaxsiren.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
 from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights
 from jaxsiren.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain
 
@@ -38,7 +39,6 @@ RULES = ("product", "simpson")
 # Nodes per detector: see the convergence table in benchmarks/README.md (SNR error for
 # BNS at z = 0.01..10, Earth rotation on, against a 10^5-node reference).
 DEFAULT_N_FREQ = 201
-DEFAULT_CHUNK = 256
 # Top of the product grid [Hz]: covers 2 f_LSO of every detector-frame total mass above
 # 1.07 Msun; lighter systems are integrated up to this frequency only.
 DEFAULT_F_GRID_MAX = 4096.0
@@ -92,14 +92,39 @@ class Network(eqx.Module):
         return len(self.detectors)
 
 
+def _two_ce() -> tuple[Detector, ...]:
+    return (cosmic_explorer("USA"), cosmic_explorer("AUS"))
+
+
+def _sites(*names: str) -> tuple[Detector, ...]:
+    return sum((site_detectors(n) for n in names), ())
+
+
 NETWORKS = {
+    # The paper's two networks (Table 1).
     "ET": lambda: et_triangle(),
-    "ET+CE": lambda: et_triangle() + (cosmic_explorer("USA"), cosmic_explorer("AUS")),
+    "ET+CE": lambda: et_triangle() + _two_ce(),
+    # ET as two 15 km L's at Sardinia and Meuse-Rhine, aligned or at 45 deg (`et_2l`).
+    "ET-2L": lambda: et_2l(0.0),
+    "ET-2L-45": lambda: et_2l(45.0),
+    "ET-2L+CE": lambda: et_2l(0.0) + _two_ce(),
+    "ET-2L-45+CE": lambda: et_2l(45.0) + _two_ce(),
+    # A 10 km xylophone triangle at each ET candidate site.
+    "ET-Sardinia": lambda: site_detectors("ET-Sardinia", name="ET"),
+    "ET-Meuse-Rhine": lambda: site_detectors("ET-Meuse-Rhine", name="ET"),
+    "ET-Sardinia+CE": lambda: site_detectors("ET-Sardinia", name="ET") + _two_ce(),
+    "ET-Meuse-Rhine+CE": lambda: site_detectors("ET-Meuse-Rhine", name="ET") + _two_ce(),
+    # The 2G network at A+ / V+ / K+ sensitivity.
+    "HLVKI+": lambda: _sites("LIGO-Hanford", "LIGO-Livingston", "Virgo", "KAGRA", "LIGO-India"),
 }
+# Network SNR thresholds of the named networks: the paper's 8 for ET alone and 12 for ET+CE
+# (Sec. 2.4); ET-like networks take 8, any with CE 12, the 2G network 12.
+THRESHOLDS = {name: (12.0 if "CE" in name or name == "HLVKI+" else 8.0) for name in NETWORKS}
 
 
 def network(spec: str | tuple[Detector, ...], **grid) -> Network:
-    """A named network ("ET": 3 interferometers; "ET+CE": 5) or one made of given detectors.
+    """A named network (`NETWORKS`: "ET", "ET+CE", "ET-2L", "ET-2L-45", ...) or one made of
+    given detectors (e.g. ``site_detectors("CE-AUS") + et_2l()``).
 
     `grid` sets f_lower, n_freq, rule and f_grid_max (see `Network`).
     """
@@ -125,7 +150,7 @@ def _simpson_unit(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def detector_grid(net: Network, k: int, f_upper):
-    """Frequencies f [Hz] and whitening weights sqrt(4 w/S_n) [sqrt(Hz)·Hz^(1/2)] of detector k.
+    """Frequencies f [Hz] and whitening weights sqrt(4 w/(a^2 S_n)) of detector k (a its noise_scale).
 
     Then sum |h(f) * weight|^2 over the nodes is (h|h) up to f_upper.
     """
@@ -133,12 +158,12 @@ def detector_grid(net: Network, k: int, f_upper):
     if grid is not None:
         f = jnp.exp(jnp.asarray(grid.u_nodes))
         omega = jnp.maximum(product_weights(grid, jnp.log(f_upper)), 0.0)
-        return f, 2.0 * f ** (7.0 / 6.0) * jnp.sqrt(omega)
+        return f, 2.0 * f ** (7.0 / 6.0) * jnp.sqrt(omega) / det.noise_scale
     lo = jnp.maximum(math.log(net.f_lower), det.noise.log_f[0])
     width = jnp.maximum(jnp.minimum(jnp.log(f_upper), det.noise.log_f[-1]) - lo, 0.0)
     s, w = _simpson_unit(net.n_freq)
     f = jnp.exp(lo + width * s)
-    return f, 2.0 * jnp.sqrt(f * width * w) * inverse_asd(det.noise, f)
+    return f, 2.0 * jnp.sqrt(f * width * w) * inverse_asd(det.noise, f) / det.noise_scale
 
 
 def whitened_strain(ev: SourceParams, net: Network, earth_rotation: bool = True):
@@ -160,16 +185,17 @@ def _snr2_one(ev, net, earth_rotation):
     return jnp.sum(hw.real**2 + hw.imag**2, axis=-1)
 
 
-@eqx.filter_jit
-def _snr2_batch(ev, net, earth_rotation, chunk_size):
-    return jax.lax.map(lambda e: _snr2_one(e, net, earth_rotation), ev, batch_size=chunk_size)
+def _snr2_chunk(ev, shared):
+    net, earth_rotation = shared
+    return jax.vmap(lambda e: _snr2_one(e, net, earth_rotation))(ev)
 
 
 def as_batch(ev: SourceParams) -> tuple[SourceParams, tuple[int, ...]]:
-    """Broadcast all fields to one shape and flatten it: (event batch of shape (N,), shape)."""
-    leaves = [jnp.asarray(getattr(ev, k), dtype=float) for k in SOURCE_FIELDS]
-    shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
-    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
+    """Broadcast all fields to one shape and flatten it: (event batch of shape (N,), shape).
+
+    Concrete fields become numpy arrays (reshaped on the host), traced ones stay traced.
+    """
+    flat, shape = broadcast_flat([getattr(ev, k) for k in SOURCE_FIELDS], [0] * len(SOURCE_FIELDS))
     return SourceParams(*flat), shape
 
 
@@ -183,14 +209,21 @@ def snr(
 ) -> Float[Array, "*n"] | Float[Array, "*n n_det"]:
     """Network SNR rho = sqrt(sum_I rho_I^2) of each event, or (…, n_det) per detector.
 
-    Fields of `ev` broadcast together; the batch runs in chunks of `chunk_size` events
-    (memory stays bounded for any batch size). Concrete inputs are validated.
+    Fields of `ev` broadcast together; the batch runs through one compiled program of
+    `chunk_size` events (`jaxsiren._chunks`): memory stays bounded and a new batch size
+    or a new detector angle compiles nothing. Concrete inputs are validated.
     """
     require_x64("jaxsiren.snr")
     if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
         ev.validate()
     flat, shape = as_batch(ev)
-    rho2 = _snr2_batch(flat, net, earth_rotation, int(chunk_size))
+    rho = map_chunks(_snr_chunk, flat, (net, bool(earth_rotation)), int(chunk_size))
     if per_detector:
-        return jnp.sqrt(rho2).reshape(*shape, net.n_det)
-    return jnp.sqrt(jnp.sum(rho2, axis=-1)).reshape(shape)
+        return to_device(rho[:, 1:].reshape(*shape, net.n_det))
+    return to_device(rho[:, 0].reshape(shape))
+
+
+def _snr_chunk(ev, shared):
+    """(network SNR, SNR per detector) of a chunk, (chunk, 1 + n_det)."""
+    rho2 = _snr2_chunk(ev, shared)
+    return jnp.concatenate([jnp.sqrt(jnp.sum(rho2, axis=-1, keepdims=True)), jnp.sqrt(rho2)], axis=-1)

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from jaxsiren.assemble import cosmology_of, network_of, population_of, priors_of
 from jaxsiren.catalog import Catalog, simulate_catalog
 from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
@@ -33,8 +34,8 @@ from jaxsiren.inference import (
     subset_errors,
 )
 from jaxsiren.network import network
-from jaxsiren.population import SFR_MODELS, FiducialSFR, Population, redshift_table
-from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior, distance_error, lensing_error
+from jaxsiren.population import redshift_table
+from jaxsiren.priors import FaceOnPrior, distance_error, lensing_error
 from jaxsiren.waveform import SourceParams
 
 # GW170817-like masses of the paper's Fig. sigma_vs_v: source-frame chirp mass 1.188 Msun,
@@ -110,32 +111,12 @@ PAPER = {
 }
 
 
-def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
-    return FlatLambdaCDM(H0=cfg.H0, Om=cfg.Om)
-
-
-def population_of(cfg: Configuration) -> Population:
-    sfr = FiducialSFR(pop3=cfg.pop3) if cfg.sfr == "fiducial" else SFR_MODELS[cfg.sfr]()
-    return Population(sfr=sfr, mass_mean=cfg.mass_mean, mass_std=cfg.mass_std, z_max=cfg.z_max)
-
-
-def priors_of(cfg: Configuration) -> tuple[Prior, Prior]:
-    """(analysis prior, distribution the true v is drawn from) of a configuration."""
-    if cfg.prior == "jet":
-        jet = JetPrior(cfg.jet_width)
-        return jet, jet
-    face_on = FaceOnPrior(cfg.sigma_v)
-    if cfg.prior == "measured_v":
-        return MeasuredVPrior(cfg.sigma_v), face_on
-    return face_on, face_on
-
-
 def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Catalog:
     """The catalog of a configuration (seeded by ``cfg.seed``)."""
     analysis, drawn = priors_of(cfg)
     return simulate_catalog(
         jax.random.key(cfg.seed),
-        network=network(cfg.network),
+        network=network_of(cfg),
         population=population_of(cfg),
         prior=analysis,
         inclination=drawn,
@@ -293,12 +274,13 @@ def gp_analysis(cat: Catalog, cfg: Configuration, *, n_starts: int = 4) -> dict:
     rec = reconstruct(fit, zg)
     h = hubble_from_distances(rec)
     model = hubble_parameter(cosmology_of(cfg), zg)
+    z_low = float(np.min(cat.z))  # below the lowest event the GP extrapolates
     return {
         "fit": fit,
         "hubble": h,
         "model": np.asarray(model),
-        "gp_z_10pct": depth_of_precision(h),
-        "gp_z_departure": departure_redshift(h, model),
+        "gp_z_10pct": depth_of_precision(h, z_from=z_low),
+        "gp_z_departure": departure_redshift(h, model, z_from=z_low),
     }
 
 

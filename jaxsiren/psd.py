@@ -16,9 +16,22 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 BUILTIN_CURVES = {
-    # name: (file, column kind); see data/psd/PROVENANCE.md
+    # name: (file, column kind); sources of every table in data/psd/PROVENANCE.md.
+    # The paper's two curves (Hild et al. 2011, ET-0000A-18; CE-T2000007 via gwbench):
     "ET-D": ("et_d_asd.txt", "asd"),
     "CE2-40-CBO": ("ce2_40km_cbo_asd.txt", "asd"),
+    # ET 2020 xylophone, one 10 km 60-degree interferometer / one 15 km L (ET TDS r=18213):
+    "ET-10-XYL": ("et_10km_xylophone_asd.txt", "asd"),
+    "ET-15-XYL": ("et_15km_xylophone_asd.txt", "asd"),
+    # Cosmic Explorer Horizon Study, compact-binary tuning (CE-T2000017):
+    "CE-40": ("ce_40km_asd.txt", "asd"),
+    "CE-20": ("ce_20km_asd.txt", "asd"),
+    # LIGO A+, Advanced Virgo+, KAGRA+, LIGO Voyager (CE-T2000007 trade-study set), A# (LIGO-T2300041):
+    "A+": ("a_plus_asd.txt", "asd"),
+    "A#": ("a_sharp_asd.txt", "asd"),
+    "V+": ("advirgo_plus_asd.txt", "asd"),
+    "K+": ("kagra_plus_asd.txt", "asd"),
+    "Voyager-CBO": ("voyager_cbo_asd.txt", "asd"),
 }
 
 
@@ -126,7 +139,8 @@ def load_noise_curve(path: str | Path, kind: str = "asd", name: str | None = Non
 
 @functools.cache
 def noise_curve(name: str) -> NoiseCurve:
-    """A shipped noise curve by name: "ET-D" or "CE2-40-CBO" (read once, then cached)."""
+    """A shipped noise curve by name (`BUILTIN_CURVES`: "ET-D", "CE2-40-CBO", "ET-10-XYL",
+    "ET-15-XYL", "CE-40", "CE-20", "A+", "A#", "V+", "K+", "Voyager-CBO"), read once."""
     if name not in BUILTIN_CURVES:
         raise ValueError(f"unknown noise curve {name!r}; built-in curves are {sorted(BUILTIN_CURVES)}")
     fname, kind = BUILTIN_CURVES[name]

@@ -1,0 +1,73 @@
+"""A `Configuration` made into physics objects: its network, population, priors and cosmology.
+
+The one place where TOML-level names (network and site names, curve names or files,
+angles in degrees) become `Network`, `Population`, `Prior` and `Cosmology` pytrees. Errors
+name the configuration field they came from.
+"""
+
+import dataclasses
+import math
+
+from jaxsiren.config import Configuration, NetworkSpec
+from jaxsiren.cosmology import FlatLambdaCDM
+from jaxsiren.detectors import SITES, Site, site_detectors
+from jaxsiren.network import Network, network
+from jaxsiren.population import SFR_MODELS, FiducialSFR, Population
+from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior
+from jaxsiren.psd import load_noise_curve, noise_curve
+
+
+def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
+    return FlatLambdaCDM(H0=cfg.H0, Om=cfg.Om)
+
+
+def population_of(cfg: Configuration) -> Population:
+    sfr = FiducialSFR(pop3=cfg.pop3) if cfg.sfr == "fiducial" else SFR_MODELS[cfg.sfr]()
+    return Population(sfr=sfr, mass_mean=cfg.mass_mean, mass_std=cfg.mass_std, z_max=cfg.z_max)
+
+
+def priors_of(cfg: Configuration) -> tuple[Prior, Prior]:
+    """(analysis prior, distribution the true v is drawn from) of a configuration."""
+    if cfg.prior == "jet":
+        jet = JetPrior(cfg.jet_width)
+        return jet, jet
+    face_on = FaceOnPrior(cfg.sigma_v)
+    if cfg.prior == "measured_v":
+        return MeasuredVPrior(cfg.sigma_v), face_on
+    return face_on, face_on
+
+
+def network_of(cfg: Configuration, **grid) -> Network:
+    """The configuration's network: a named one, or its ``[[network.detector]]`` list."""
+    spec = cfg.network
+    if not isinstance(spec, NetworkSpec):
+        return network(spec, **grid)
+    dets = ()
+    for i, d in enumerate(spec.detector):
+        where = f"network.detector[{i}]"
+        base = SITES[d.site] if d.site is not None else Site(0.0, 0.0, 0.0, "L", "", "user")
+        site = dataclasses.replace(
+            base,
+            **{
+                f"{k}_deg" if k != "shape" else k: v
+                for k, v in (("latitude", d.latitude), ("longitude", d.longitude), ("gamma", d.gamma),
+                             ("shape", d.shape))
+                if v is not None
+            },
+        )  # fmt: skip
+        curve_name = d.curve if d.curve is not None else site.curve
+        try:
+            curve = noise_curve(curve_name) if "/" not in curve_name and "." not in curve_name else None
+        except ValueError as exc:
+            raise ValueError(f"{where}.curve: {exc}") from None
+        if curve is None:
+            try:
+                curve = load_noise_curve(curve_name, kind="asd")
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"{where}.curve: {exc}") from None
+        name = d.name or d.site or f"D{i + 1}"
+        made = site_detectors(site, name=name, curve=curve)
+        if not math.isclose(d.noise_scale, 1.0):
+            made = tuple(dataclasses.replace(x, noise_scale=d.noise_scale) for x in made)
+        dets += made
+    return Network(dets, spec.name, f_lower=spec.f_lower, **grid)
