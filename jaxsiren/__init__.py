@@ -5,7 +5,7 @@ inversions, catalogs) raise with the one line to add:
 ``jax.config.update("jax_enable_x64", True)``.
 """
 
-from jaxsiren import constants
+from jaxsiren import assemble, constants
 from jaxsiren import network as network_module
 from jaxsiren.catalog import Catalog, read_catalog, simulate_catalog, write_catalog
 from jaxsiren.config import Configuration, load_configuration, preset
@@ -22,6 +22,7 @@ from jaxsiren.cosmology import (
     luminosity_distance,
     redshift_at_time,
 )
+from jaxsiren.design import Design, Forecast, PopulationSample, forecast, population_sample
 from jaxsiren.detectors import (
     Detector,
     antenna_pattern,
@@ -61,6 +62,12 @@ from jaxsiren.waveform import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "Design",
+    "Forecast",
+    "PopulationSample",
+    "assemble",
+    "forecast",
+    "population_sample",
     "Catalog",
     "Configuration",
     "FiducialSFR",

@@ -5,6 +5,7 @@
     jaxsiren fit CATALOG [--out FILE]
     jaxsiren gp CATALOG [--out DIR]
     jaxsiren plot CATALOG [--out DIR]
+    jaxsiren design CONFIG.toml|<preset> [--free gamma:CE-AUS,lat:CE-AUS,...] [--sigma-v-for 0.005]
 
 Bad input ends with a one-line error and exit status 2 (``--debug`` shows the traceback).
 """
@@ -179,6 +180,72 @@ def cmd_plot(args, say):
     say("wrote " + ", ".join(str(f) for f in files if f.suffix == ".png"))
 
 
+def cmd_design(args, say):
+    import math
+
+    import jax
+    import numpy as np
+
+    from jaxsiren import design as dz
+    from jaxsiren import optimise, plotting
+    from jaxsiren._io import atomic_write
+
+    cfg = _configuration(args.target)
+    if args.seed is not None:
+        cfg = cfg.replace(seed=args.seed)
+    if args.free is None and args.sigma_v_for is None:
+        raise ValueError("design: give --free KNOBS and/or --sigma-v-for TARGET")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output directory {out} is a file")
+    design = dz.Design.from_config(cfg)
+    sample = dz.population_sample(cfg, jax.random.key(cfg.seed), int(args.n_sources))
+    res = {"configuration": cfg.to_dict(), "n_sources": int(args.n_sources), "tau": dz.DEFAULT_TAU}
+    base = dz.forecast(design, sample)
+    res["initial"] = {"sigma_H0_over_H0": float(base.sigma_H0_over_H0), "sigma_Om": float(base.sigma_Om)}
+    lines = [f"# Design study: {cfg.name} ({cfg.network_name})", "",
+             f"{args.n_sources} sources (seed {cfg.seed}), smooth selection tau = {dz.DEFAULT_TAU}; "
+             f"initial sigma(H0)/H0 = {res['initial']['sigma_H0_over_H0']:.4%}.", ""]  # fmt: skip
+    figures = []
+    if args.free:
+        knobs = optimise.parse_knobs(design, args.free, box_deg=args.box_deg)
+        opt = optimise.optimise(design, sample, knobs, n_starts=args.starts)
+        res["optimum"] = opt
+        best = opt["best"]
+        lines += ["| knob | box | optimum |", "|---|---|---|"]
+        for k, x in zip(knobs, best["optimum"], strict=True):
+            deg = k.path[-1] in ("gamma", "latitude", "longitude")
+            f = (lambda v: f"{math.degrees(v):.2f} deg") if deg else (lambda v: f"{v:.4g}")
+            lines.append(f"| {k.name} | [{f(k.lo)}, {f(k.hi)}] | {f(x)} |")
+        gain = f"{opt['initial_sigma_H0_over_H0']:.4%} -> {best['sigma_H0_over_H0']:.4%}"
+        lines += ["", f"sigma(H0)/H0: {gain} (best of {len(opt['runs'])} starts).", ""]
+        at_best = optimise.with_values(design, knobs, np.asarray(best["optimum"]))
+        for i, k in enumerate(knobs):
+            grid = np.linspace(k.lo, k.hi, args.scan_points)
+            sig, slope = optimise.scan(at_best, sample, k, grid)
+            res.setdefault("scans", {})[k.name] = {
+                "x": grid.tolist(),
+                "sigma": sig.tolist(),
+                "slope": slope.tolist(),
+            }
+            deg = k.path[-1] in ("gamma", "latitude", "longitude")
+            fig = plotting.plot_design_scan(grid, sig, slope, k.name + (" [deg]" if deg else ""),
+                                            best["optimum"][i], 180 / math.pi if deg else 1.0)  # fmt: skip
+            stem = k.name.replace(":", "_")
+            figures += plotting.save(fig, out / f"scan_{stem}")
+            lines.append(f"![{k.name}](scan_{stem}.png)")
+    if args.sigma_v_for is not None:
+        root = optimise.sigma_v_for(design, sample, args.sigma_v_for)
+        res["sigma_v_for"] = root
+        span = f"{root['reachable'][0]:.3%} to {root['reachable'][1]:.3%}"
+        lines += ["", f"sigma_v for sigma(H0)/H0 = {args.sigma_v_for:.3%}: {root['sigma_v']:.4g} "
+                  f"(sigma_v in [1e-4, 0.5] reaches {span})."]  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "design.json", lambda f: f.write(json.dumps(res, indent=1).encode()))
+    atomic_write(out / "DESIGN.md", lambda f: f.write(("\n".join(lines) + "\n").encode()))
+    say(f"design study -> {out / 'DESIGN.md'}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxsiren", description=__doc__.split("\n\n")[0])
     p.add_argument("--quiet", action="store_true", help="no progress bars or summaries")
@@ -202,7 +269,17 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="the catalog figures")
     pl.add_argument("catalog")
     pl.add_argument("--out", default=".")
-    for sp in (r, s, f, g, pl):
+    d = sub.add_parser("design", help="optimise sigma(H0)/H0 over design knobs (gradient-based)")
+    d.add_argument("target", help="a preset or a TOML configuration")
+    d.add_argument("--free", help="knobs, e.g. gamma:CE-AUS,lat:CE-AUS,lon:CE-AUS,noise:ET1,sigma_v")
+    d.add_argument("--sigma-v-for", type=float, help="find the sigma_v giving this sigma(H0)/H0")
+    d.add_argument("--n-sources", type=int, default=4096)
+    d.add_argument("--starts", type=int, default=3)
+    d.add_argument("--box-deg", type=float, default=10.0, help="half-width of the lat/lon box [deg]")
+    d.add_argument("--scan-points", type=int, default=9)
+    d.add_argument("--seed", type=int)
+    d.add_argument("--out", default="jaxsiren-design")
+    for sp in (r, s, f, g, pl, d):
         sp.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS)
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS)
     return p
@@ -214,6 +291,7 @@ COMMANDS = {
     "fit": cmd_fit,
     "gp": cmd_gp,
     "plot": cmd_plot,
+    "design": cmd_design,
 }
 
 

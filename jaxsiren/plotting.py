@@ -312,3 +312,26 @@ def plot_gw_vs_ohd(gw: dict, ohd_data: tuple, ohd: object) -> plt.Figure:
     bottom.grid(alpha=0.3, which="both")
     fig.tight_layout()
     return fig
+
+
+def plot_design_scan(x, sigma, slope, label: str, optimum: float | None = None, unit_scale=1.0) -> plt.Figure:
+    """sigma(H0)/H0 along one design knob, with the autodiff gradient drawn as tangents.
+
+    `x` in the knob's units, `slope` = d sigma/dx there; `unit_scale` converts x for the
+    axis (e.g. 180/pi for degrees).
+    """
+    x, sigma, slope = (np.asarray(a, dtype=float) for a in (x, sigma, slope))
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.plot(x * unit_scale, 100 * sigma, "o-", color="C0", ms=4, label="forecast")
+    half = 0.35 * (x[1] - x[0]) if x.size > 1 else 0.1
+    for xi, si, gi in zip(x, sigma, slope, strict=True):
+        dx = np.array([-half, half])
+        ax.plot((xi + dx) * unit_scale, 100 * (si + gi * dx), color="C3", lw=1.2)
+    ax.plot([], [], color="C3", label="jax.grad tangent")
+    if optimum is not None:
+        ax.axvline(optimum * unit_scale, color="k", ls="--", lw=1, label="optimiser")
+    ax.set_xlabel(label)
+    ax.set_ylabel(r"$\sigma(H_0)/H_0$ [%]")
+    ax.legend(frameon=False)
+    fig.tight_layout()
+    return fig

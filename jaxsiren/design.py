@@ -1,0 +1,286 @@
+r"""The forecast as a differentiable function of the design: sigma(H0)/H0 and its gradient.
+
+`forecast(design, sample)` maps a `Design` (the continuous knobs of a study: every
+detector's latitude, longitude, arm angle and noise scale, the counterpart's sigma_v or
+sigma_iota, the SNR threshold, the catalog size) and a fixed `PopulationSample` to the
+Lambda-CDM errors of a catalog of `n_events` detected sirens, as one pure JAX function:
+``jax.grad(lambda d: forecast(d, sample).sigma_H0_over_H0)(design)`` is a `Design` of
+gradients.
+
+Estimator (fixed-sample Monte Carlo, reparameterised). The sources are drawn once
+(`population_sample`); what depends on the design is computed from them:
+
+* v of each source is reparameterised: $v_i = 1 - \sigma_v |\xi_i|$ (clipped to [0, 1];
+  face-on population, paper Sec. 2.4) or $v_i = \cos(\sigma_\iota |\xi_i|)$ (jet), with
+  the standard-normal $\xi_i$ fixed, so d v_i/d sigma_v exists;
+* each source's (d_L, v) Fisher block by jacfwd on the design's network, its SNR
+  $\rho_i = d_L \sqrt{\Gamma_{dd}}$ (exact: d h/d d_L = -h/d_L), its d_L error by
+  `distance_error` (truncated posterior, the catalog's) and lensing in quadrature;
+* smooth selection: a detection weight $w_i = \Phi((\rho_i - \rho_{th})/\tau)$, the normal
+  CDF, whose tau -> 0 limit is the catalog's hard cut $\rho_i > \rho_{th}$;
+* the expected cosmology Fisher of a catalog of N detected events,
+  $F = N \sum_i w_i J_i J_i^T/\sigma_{tot,i}^2 / \sum_i w_i$ with $J_i = \partial d_L(z_i)/
+  \partial(H_0, \Omega_m)$ at the fiducial cosmology.
+
+Default tau = 1: the matched-filter SNR of a real detection scatters about the optimal SNR
+with unit variance, so Phi(rho - rho_th) is the probability that a source of optimal SNR
+rho is found above threshold; it also keeps the weights smooth on the scale of the sample's
+SNR spacing. Its forecast stays within the seed scatter of the hard-cut catalogs (tests
+and REPORT.md); pass a smaller tau for the hard cut's limit.
+
+Gradients flow through the detectors' geometry (`jnp` trigonometry of the arm angles),
+the whitening weights (noise_scale), the priors and the weights; the noise tables and
+quadrature grids are data, held fixed (their gradient is zero by `stop_gradient`). Memory
+stays bounded: events run in chunks under `lax.map`, each chunk rematerialised
+(`jax.checkpoint`) in the backward pass.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import ndtr
+from jaxtyping import Array
+
+from jaxsiren._checks import check_range, require_x64
+from jaxsiren._chunks import DEFAULT_CHUNK, as_traced
+from jaxsiren.assemble import cosmology_of, network_of, population_of
+from jaxsiren.config import Configuration
+from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
+from jaxsiren.fisher import event_fisher
+from jaxsiren.network import Network
+from jaxsiren.population import draw_sources, redshift_table
+from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, distance_error, lensing_error
+from jaxsiren.waveform import SourceParams
+
+DEFAULT_TAU = 1.0
+PRIOR_KINDS = ("face_on", "measured_v", "jet")
+
+
+class Design(eqx.Module):
+    """The continuous knobs of a study (pytree leaves) and its structural choices (static).
+
+    Leaves: ``network.detectors[k].latitude / .longitude / .gamma / .zeta / .noise_scale``
+    (rad; noise_scale a: S_n -> a^2 S_n), `sigma_v`, `sigma_iota` [rad], `snr_threshold`,
+    `n_events`. The detectors' noise tables and the quadrature grids are leaves too but are
+    held fixed by `forecast` (zero gradient). The network's f_lower is structural (its grid).
+    """
+
+    network: Network
+    sigma_v: float | Array
+    """Width of the Gaussian counterpart prior on v (and of the face-on population)."""
+    sigma_iota: float | Array
+    """Width of the Gaussian jet [rad] (prior "jet")."""
+    snr_threshold: float | Array
+    n_events: float | Array
+    """Detected events in the catalog (the paper: 1,000)."""
+    prior: str = eqx.field(static=True, default="face_on")
+    """"face_on", "measured_v" or "jet" (as `Configuration.prior`)."""
+
+    def __check_init__(self):
+        if self.prior not in PRIOR_KINDS:
+            raise ValueError(f"prior must be one of {PRIOR_KINDS}, got {self.prior!r}")
+        check_range("sigma_v", self.sigma_v, 0.0, 1.0, lo_open=True)
+        check_range("sigma_iota [rad]", self.sigma_iota, 0.0, np.pi / 2, lo_open=True)
+        check_range("snr_threshold", self.snr_threshold, 0.0, np.inf, lo_open=True, hi_open=True)
+        check_range("n_events", self.n_events, 0.0, np.inf, lo_open=True, hi_open=True)
+
+    @classmethod
+    def from_config(cls, cfg: Configuration, **grid) -> "Design":
+        """The design of a configuration (its network, prior widths, threshold, catalog size)."""
+        return cls(
+            network=network_of(cfg, **grid),
+            sigma_v=float(cfg.sigma_v),
+            sigma_iota=float(cfg.jet_width),
+            snr_threshold=float(cfg.threshold),
+            n_events=float(cfg.n_events),
+            prior=cfg.prior,
+        )
+
+
+class PopulationSample(eqx.Module):
+    """A fixed draw of sources: everything that does not depend on the design."""
+
+    params: SourceParams
+    """The sources (their v is replaced by the design's draw, see `inclination_of`)."""
+    z: Array
+    xi: Array
+    """Standard-normal deviate of each source's inclination draw."""
+    sigma_lens: Array
+    """Weak-lensing error of each source [Mpc]."""
+    dl_jacobian: Array
+    """d d_L/d(H0, Om) at each z [Mpc per (km/s/Mpc), Mpc], shape (n, 2)."""
+    cosmo: FlatLambdaCDM
+
+
+def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSample:
+    """`n_sources` sources of the configuration's population (seeded by `key`).
+
+    The same stream as `simulate_catalog` with the same key (source i from
+    ``fold_in(fold_in(key, 0), i)``, its inclination deviate the one the catalog's prior
+    draws from), so a forecast and a catalog see the same sources.
+    """
+    require_x64("jaxsiren.population_sample")
+    if not isinstance(n_sources, int) or n_sources < 1:
+        raise ValueError(f"n_sources must be a positive integer, got {n_sources!r}")
+    cosmo, pop = cosmology_of(cfg), population_of(cfg)
+    key_src = jax.random.fold_in(key, 0)
+    index = jnp.arange(n_sources)
+    src = _draw(key_src, index, redshift_table(cosmo, pop), pop, FaceOnPrior(1.0), cosmo)
+    xi = _deviates(key_src, index)
+    jac = jax.jacfwd(lambda p: luminosity_distance(FlatLambdaCDM(H0=p[0], Om=p[1]), src.z))(
+        jnp.array([cosmo.H0, cosmo.Om], dtype=float)
+    )
+    return PopulationSample(
+        params=src.params,
+        z=src.z,
+        xi=xi,
+        sigma_lens=lensing_error(src.z, src.params.dl),
+        dl_jacobian=jac,
+        cosmo=cosmo,
+    )
+
+
+@eqx.filter_jit
+def _draw(key, index, table, pop, inclination, cosmo):
+    return draw_sources(key, index, table, pop, inclination, cosmo)
+
+
+@jax.jit
+def _deviates(key, index):
+    # The key `draw_sources` gives the inclination prior of source i (its 7th split).
+    return jax.vmap(lambda i: jax.random.normal(jax.random.split(jax.random.fold_in(key, i), 9)[6]))(index)
+
+
+def inclination_of(design: Design, xi):
+    """v of each source from its deviate: 1 - sigma_v |xi| (face-on population, clipped to
+    [0, 1]) or cos(sigma_iota |xi|) (jet, |iota| folded onto [0, pi/2])."""
+    if design.prior == "jet":
+        return jnp.abs(jnp.cos(design.sigma_iota * jnp.abs(xi)))
+    return jnp.clip(1.0 - design.sigma_v * jnp.abs(xi), 0.0, 1.0)
+
+
+def analysis_prior(design: Design):
+    if design.prior == "jet":
+        return JetPrior(design.sigma_iota)
+    if design.prior == "measured_v":
+        return MeasuredVPrior(design.sigma_v)
+    return FaceOnPrior(design.sigma_v)
+
+
+class Forecast(eqx.Module):
+    """Lambda-CDM errors of a catalog of `n_events` detected sirens, and what led to them."""
+
+    sigma_H0_over_H0: Array
+    sigma_Om: Array
+    detected_fraction: Array
+    """Expected fraction of sources detected: mean selection weight (the acceptance rate)."""
+    n_sources_needed: Array
+    """Sources to draw for `n_events` detections: n_events / detected_fraction."""
+    mean_sigma_dl_over_dl: Array
+    """Selection-weighted mean instrumental sigma_dL/d_L."""
+    mean_sigma_tot_over_dl: Array
+    """Selection-weighted mean total (instrumental + lensing) sigma_dL/d_L."""
+    fisher: Array
+    """The expected (H0, Om) Fisher matrix of the catalog."""
+
+
+class EventTerms(eqx.Module):
+    """Per-source quantities of a forecast (`forecast_terms`)."""
+
+    snr: Array
+    weight: Array
+    sigma_inst: Array
+    sigma_tot: Array
+    fisher_dl_v: Array
+    """(n, 2, 2) Fisher blocks over (d_L [Mpc], v)."""
+
+
+def _freeze_tables(net: Network) -> Network:
+    """The network with its noise tables and grids cut from the gradient (data, not knobs)."""
+    net = eqx.tree_at(lambda n: n.grids, net, jax.lax.stop_gradient(net.grids), is_leaf=lambda x: x is None)
+    noises = tuple(jax.lax.stop_gradient(d.noise) for d in net.detectors)
+    return eqx.tree_at(lambda n: tuple(d.noise for d in n.detectors), net, noises)
+
+
+def _chunk_fisher(ev, net):
+    return jax.vmap(lambda e: event_fisher(e, net, ("dl", "v"), True))(ev)
+
+
+def forecast_terms(design: Design, sample: PopulationSample, tau=DEFAULT_TAU, chunk_size=DEFAULT_CHUNK):
+    """Per-source SNR, selection weight, errors and Fisher blocks (traceable; see `forecast`)."""
+    net = _freeze_tables(design.network)
+    v = inclination_of(design, sample.xi)
+    ev = eqx.tree_at(lambda p: p.v, sample.params, v)
+    n = v.shape[0]
+    chunk = min(int(chunk_size), n)
+    n_chunks = -(-n // chunk)
+    pad = n_chunks * chunk - n
+    padded = jax.tree.map(
+        lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad)]).reshape(n_chunks, chunk), ev
+    )
+    fim = jax.lax.map(jax.checkpoint(lambda c: _chunk_fisher(c, net)), padded).reshape(
+        n_chunks * chunk, 2, 2
+    )[:n]
+    # rho^2 = (h|h) = d_L^2 Gamma_dd exactly (d h/d d_L = -h/d_L); guarded for a zero block.
+    g_dd = jnp.maximum(fim[:, 0, 0], 1e-300)
+    snr = ev.dl * jnp.sqrt(g_dd)
+    weight = ndtr((snr - design.snr_threshold) / tau)
+    err = distance_error(fim, ev.dl, v, analysis_prior(design), chunk_size=chunk)
+    sigma_tot = jnp.sqrt(err.sigma**2 + sample.sigma_lens**2)
+    return EventTerms(snr=snr, weight=weight, sigma_inst=err.sigma, sigma_tot=sigma_tot, fisher_dl_v=fim)
+
+
+def _forecast(design, sample, tau, chunk_size):
+    t = forecast_terms(design, sample, tau, chunk_size)
+    dl = sample.params.dl
+    w_sum = jnp.sum(t.weight)
+    safe = jnp.maximum(w_sum, 1e-300)  # no source detectable: zero information, not NaN
+    jac = sample.dl_jacobian
+    per_event = jac[:, :, None] * jac[:, None, :] / (t.sigma_tot**2)[:, None, None]
+    fisher = design.n_events * jnp.einsum("n,nij->ij", t.weight, per_event) / safe
+    det = fisher[0, 0] * fisher[1, 1] - fisher[0, 1] ** 2
+    safe_det = jnp.where(det > 0, det, 1.0)
+    var_h0 = jnp.where(det > 0, fisher[1, 1] / safe_det, jnp.inf)
+    var_om = jnp.where(det > 0, fisher[0, 0] / safe_det, jnp.inf)
+    frac = w_sum / t.weight.shape[0]
+    return Forecast(
+        sigma_H0_over_H0=jnp.sqrt(var_h0) / sample.cosmo.H0,
+        sigma_Om=jnp.sqrt(var_om),
+        detected_fraction=frac,
+        n_sources_needed=design.n_events / jnp.maximum(frac, 1e-300),
+        mean_sigma_dl_over_dl=jnp.sum(t.weight * t.sigma_inst / dl) / safe,
+        mean_sigma_tot_over_dl=jnp.sum(t.weight * t.sigma_tot / dl) / safe,
+        fisher=fisher,
+    )
+
+
+_forecast_jit = eqx.filter_jit(_forecast)
+
+
+def forecast(
+    design: Design, sample: PopulationSample, *, tau=DEFAULT_TAU, chunk_size: int = DEFAULT_CHUNK
+) -> Forecast:
+    """sigma(H0)/H0, sigma(Om) and the detection statistics of a catalog of
+    ``design.n_events`` detected sirens, as a smooth function of the design.
+
+    See the module docstring for the estimator. `tau` is the width of the smooth SNR
+    selection (tau -> 0: the hard cut). Differentiable in `design` (and `tau`) with
+    `jax.grad`; compiled once per network structure and sample size (float leaves become
+    traced inputs, so new values reuse the program).
+    """
+    require_x64("jaxsiren.forecast")
+    design, tau = as_traced((design, tau))
+    return _forecast_jit(design, sample, tau, int(chunk_size))
+
+
+__all__ = [
+    "Design",
+    "EventTerms",
+    "Forecast",
+    "PopulationSample",
+    "forecast",
+    "forecast_terms",
+    "inclination_of",
+    "population_sample",
+]

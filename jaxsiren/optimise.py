@@ -1,0 +1,168 @@
+"""Design studies: optimise sigma(H0)/H0 over named knobs (optimistix), with bounds and
+several starts, and find the sigma_v a target precision needs.
+
+Knobs are named ``KIND:DETECTOR`` (KIND one of gamma, lat, lon, noise; DETECTOR a
+detector's name in the network, e.g. ``gamma:CE-AUS``) or ``sigma_v``, ``sigma_iota``,
+``threshold``. Each knob x lives in a box [lo, hi] and is optimised as
+x = lo + (hi - lo) sigmoid(u) over unconstrained u with BFGS, the gradient from `jax.grad`
+of `jaxsiren.design.forecast`.
+"""
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from jaxsiren.design import Design, PopulationSample, forecast
+
+KINDS = {"gamma": "gamma", "lat": "latitude", "lon": "longitude", "noise": "noise_scale"}
+GLOBAL = {"sigma_v": "sigma_v", "sigma_iota": "sigma_iota", "threshold": "snr_threshold"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Knob:
+    """One free knob: its name, how to reach it in a `Design`, and its box."""
+
+    name: str
+    path: tuple
+    """("detector", k, field) or ("design", field)."""
+    lo: float
+    hi: float
+
+    def get(self, d: Design):
+        if self.path[0] == "detector":
+            return getattr(d.network.detectors[self.path[1]], self.path[2])
+        return getattr(d, self.path[1])
+
+
+def parse_knobs(design: Design, spec: str, *, box_deg: float = 10.0) -> tuple[Knob, ...]:
+    """Knobs from ``"gamma:CE-AUS,lat:CE-AUS,sigma_v"``. Boxes: gamma over [0, pi/2) (an L's
+    patterns repeat with period pi/2 up to sign, a V's with 2 pi/3: its span is used),
+    lat/lon within `box_deg` of the current site, noise in [0.5, 2] x, sigma_v in
+    [1e-3, 0.3], threshold in [4, 30]."""
+    names = [d.name for d in design.network.detectors]
+    knobs = []
+    for item in (s.strip() for s in spec.split(",") if s.strip()):
+        if item in GLOBAL:
+            field = GLOBAL[item]
+            lo, hi = {"sigma_v": (1e-3, 0.3), "sigma_iota": (0.01, 0.5), "snr_threshold": (4.0, 30.0)}[field]
+            knobs.append(Knob(item, ("design", field), lo, hi))
+            continue
+        kind, _, det = item.partition(":")
+        if kind not in KINDS or det not in names:
+            raise ValueError(
+                f"--free: unknown knob {item!r}; use KIND:DETECTOR with KIND in {sorted(KINDS)} and "
+                f"DETECTOR in {names}, or one of {sorted(GLOBAL)}"
+            )
+        k = names.index(det)
+        field = KINDS[kind]
+        x = float(getattr(design.network.detectors[k], field))
+        box = math.radians(box_deg)
+        lo, hi = {
+            "gamma": (0.0, math.pi / 2 if math.isclose(float(design.network.detectors[k].zeta), math.pi / 2)
+                      else 2 * math.pi / 3),
+            "latitude": (max(x - box, -math.pi / 2), min(x + box, math.pi / 2)),
+            "longitude": (x - box, x + box),
+            "noise_scale": (0.5 * x, 2.0 * x),
+        }[field]  # fmt: skip
+        knobs.append(Knob(item, ("detector", k, field), lo, hi))
+    if not knobs:
+        raise ValueError("--free: name at least one knob")
+    return tuple(knobs)
+
+
+def with_values(design: Design, knobs, x) -> Design:
+    return eqx.tree_at(
+        lambda d: tuple(k.get(d) for k in knobs), design, tuple(x[i] for i in range(len(knobs)))
+    )
+
+
+def _to_box(u, knobs):
+    lo = jnp.array([k.lo for k in knobs])
+    hi = jnp.array([k.hi for k in knobs])
+    return lo + (hi - lo) * jax.nn.sigmoid(u)
+
+
+def _from_box(x, knobs):
+    lo = np.array([k.lo for k in knobs])
+    hi = np.array([k.hi for k in knobs])
+    p = np.clip((np.asarray(x) - lo) / (hi - lo), 1e-6, 1 - 1e-6)
+    return np.log(p / (1 - p))
+
+
+def optimise(
+    design: Design, sample: PopulationSample, knobs, *, n_starts: int = 3, max_steps: int = 60, tau=1.0
+) -> dict:
+    """Minimise sigma(H0)/H0 over `knobs` from `n_starts` starts (the current design and
+    points spread over the box); returns every start's result and the best."""
+
+    def objective(u, _):
+        return forecast(with_values(design, knobs, _to_box(u, knobs)), sample, tau=tau).sigma_H0_over_H0
+
+    solver = optx.BFGS(rtol=1e-6, atol=1e-9)
+    x0 = np.array([float(k.get(design)) for k in knobs])
+    starts = [x0] + [
+        np.array([k.lo + (k.hi - k.lo) * f for k in knobs])
+        for f in np.linspace(0.15, 0.85, max(n_starts - 1, 1))
+    ][: n_starts - 1]
+    runs = []
+    for x_start in starts:
+        sol = optx.minimise(objective, solver, jnp.asarray(_from_box(x_start, knobs)), max_steps=max_steps,
+                            throw=False)  # fmt: skip
+        x = np.asarray(_to_box(sol.value, knobs))
+        runs.append(
+            {
+                "start": x_start.tolist(),
+                "optimum": x.tolist(),
+                "sigma_H0_over_H0": float(objective(sol.value, None)),
+                "steps": int(sol.stats["num_steps"]),
+                "converged": bool(sol.result == optx.RESULTS.successful),
+            }
+        )
+    best = min(runs, key=lambda r: r["sigma_H0_over_H0"])
+    start_value = float(forecast(design, sample, tau=tau).sigma_H0_over_H0)
+    return {"knobs": [k.name for k in knobs], "bounds": [[k.lo, k.hi] for k in knobs], "runs": runs,
+            "best": best, "initial_sigma_H0_over_H0": start_value}  # fmt: skip
+
+
+def scan(design: Design, sample: PopulationSample, knob: Knob, values, *, tau=1.0):
+    """sigma(H0)/H0 and its derivative along one knob at `values` (the others as in `design`)."""
+    fn = jax.value_and_grad(
+        lambda x: forecast(with_values(design, (knob,), jnp.atleast_1d(x)), sample, tau=tau).sigma_H0_over_H0
+    )
+    out = [fn(jnp.asarray(float(v))) for v in values]
+    return np.array([float(a) for a, _ in out]), np.array([float(b) for _, b in out])
+
+
+def sigma_v_for(
+    design: Design, sample: PopulationSample, target: float, *, tau=1.0, bounds=(1e-4, 0.5)
+) -> dict:
+    """The sigma_v at which sigma(H0)/H0 = `target` (optimistix bisection on ln sigma_v),
+    with dsigma(H0)/dsigma_v there; NaN if the target is outside what the bounds reach."""
+
+    def at(sv):
+        return forecast(eqx.tree_at(lambda d: d.sigma_v, design, sv), sample, tau=tau).sigma_H0_over_H0
+
+    lo, hi = (float(at(jnp.asarray(b))) for b in bounds)
+    if not (min(lo, hi) <= target <= max(lo, hi)):
+        return {"target": target, "sigma_v": float("nan"), "reachable": [lo, hi]}
+    sol = optx.root_find(
+        lambda log_sv, _: at(jnp.exp(log_sv)) - target,
+        optx.Bisection(rtol=1e-6, atol=1e-6),
+        jnp.asarray(math.log(math.sqrt(bounds[0] * bounds[1]))),
+        options={"lower": math.log(bounds[0]), "upper": math.log(bounds[1])},
+        throw=False,
+    )
+    sv = float(jnp.exp(sol.value))
+    value, slope = jax.value_and_grad(at)(jnp.asarray(sv))
+    return {
+        "target": target,
+        "sigma_v": sv,
+        "sigma_H0_over_H0": float(value),
+        "dsigma_dsigma_v": float(slope),
+        "reachable": [lo, hi],
+    }

@@ -1,0 +1,122 @@
+"""The forecast as a differentiable function of the design (issue 10, parts 2-3).
+
+Independent references: the catalog pipeline (`simulate_catalog` + `fisher_summary`, the
+hard cut through the public, non-traced entry points) and central finite differences.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsiren as js
+from jaxsiren import design as dz
+from jaxsiren import pipeline
+
+# A coarse frequency grid keeps compiles short; both sides of every comparison use it.
+GRID = {"n_freq": 41}
+
+
+@pytest.fixture(scope="module")
+def setup_c():
+    cfg = js.preset("C").replace(n_events=60)
+    cat = js.simulate_catalog(
+        jax.random.key(cfg.seed), network=js.assemble.network_of(cfg, **GRID),
+        population=js.assemble.population_of(cfg), prior=js.FaceOnPrior(cfg.sigma_v),
+        cosmo=js.assemble.cosmology_of(cfg), snr_threshold=cfg.threshold, n_events=cfg.n_events,
+        batch_size=256,
+    )  # fmt: skip
+    sample = js.population_sample(cfg, jax.random.key(cfg.seed), cat.n_drawn)
+    return cfg, cat, sample, js.Design.from_config(cfg, **GRID)
+
+
+def test_hard_cut_limit_is_the_catalog(setup_c):
+    cfg, cat, sample, design = setup_c
+    # Same key, same stream: with as many sources as the catalog drew, the tau -> 0
+    # forecast selects exactly the catalog's events, so both Fisher matrices agree to
+    # round-off (1e-9 allows for the catalog's fixed-order sums vs the weighted ones).
+    f = js.forecast(design, sample, tau=1e-7)
+    ref = pipeline.fisher_summary(cat, cfg)
+    assert float(f.detected_fraction) * cat.n_drawn == pytest.approx(len(cat), abs=1e-6)
+    assert float(f.sigma_H0_over_H0) == pytest.approx(ref["sigma_H0_over_H0"], rel=1e-9)
+    assert float(f.sigma_Om) == pytest.approx(ref["sigma_Om"], rel=1e-9)
+    np.testing.assert_allclose(float(f.mean_sigma_dl_over_dl), np.mean(cat.sigma_inst / cat.dl), rtol=1e-9)
+
+
+def test_default_tau_stays_near_the_hard_cut(setup_c):
+    _, _, sample, design = setup_c
+    soft, hard = js.forecast(design, sample), js.forecast(design, sample, tau=1e-7)
+    # tau = 1 smears the cut over +-1 in SNR; the sources there carry little information,
+    # so sigma(H0) moves by far less than the ~10% seed scatter of a 60-event catalog.
+    assert float(soft.sigma_H0_over_H0) == pytest.approx(float(hard.sigma_H0_over_H0), rel=0.05)
+    assert float(soft.detected_fraction) == pytest.approx(float(hard.detected_fraction), abs=0.05)
+
+
+def _leaves(design):
+    """(label, getter) of every knob the user can differentiate."""
+    out = [("sigma_v", lambda d: d.sigma_v), ("snr_threshold", lambda d: d.snr_threshold),
+           ("n_events", lambda d: d.n_events)]  # fmt: skip
+    for k in range(design.network.n_det):
+        for field in ("latitude", "longitude", "gamma", "zeta", "noise_scale"):
+            out.append((f"{field}[{k}]", lambda d, k=k, f=field: getattr(d.network.detectors[k], f)))
+    return out
+
+
+@pytest.mark.parametrize("name", ["ET", "ET+CE"])
+def test_gradient_against_central_differences(name, cosmo):
+    cfg = js.preset("A" if name == "ET+CE" else "C").replace(n_events=500)
+    design = js.Design.from_config(cfg, **GRID)
+    sample = js.population_sample(cfg, jax.random.key(3), 256)
+    fn = lambda d: js.forecast(d, sample).sigma_H0_over_H0  # noqa: E731
+    grad = jax.grad(fn)(design)
+    assert isinstance(grad, js.Design)
+    scale = max(abs(float(g(grad)) * float(g(design))) for _, g in _leaves(design))
+    for label, get in _leaves(design):
+        x = float(get(design))
+        # Central differences with h = 1e-5 (relative for the scales): truncation
+        # h^2 f''' / 6 ~ 1e-10 f, round-off eps f / h ~ 1e-11 f for sigma ~ 1e-2.
+        # Agreement to 1e-5 of the largest (gradient x value) over all knobs, or 1e-4
+        # relative, whichever is looser, covers both with margin.
+        h = 1e-5 * max(abs(x), 1.0)
+        up = fn(eqx.tree_at(get, design, x + h))
+        down = fn(eqx.tree_at(get, design, x - h))
+        fd = float(up - down) / (2 * h)
+        ad = float(get(grad))
+        assert np.isfinite(ad), label
+        assert ad == pytest.approx(fd, rel=1e-4, abs=1e-5 * scale / max(abs(x), 1.0)), label
+    # Every detector's geometry matters for ET+CE (nonzero gradients).
+    assert all(float(g(grad)) != 0.0 for lab, g in _leaves(design) if lab.startswith("gamma"))
+
+
+def test_no_nan_at_the_edges(setup_c):
+    cfg, _, sample, design = setup_c
+    n = sample.z.shape[0]
+    # v = 1 exactly (xi = 0), a source far above threshold (z = 0.01) and one with zero
+    # weight (z = 9.5, rho << rho_th).
+    z = sample.z.at[0].set(0.01).at[1].set(9.5)
+    dl = js.luminosity_distance(sample.cosmo, z)
+    edited = eqx.tree_at(
+        lambda s: (s.xi, s.z, s.params.dl, s.sigma_lens),
+        sample,
+        (sample.xi.at[0].set(0.0).at[2].set(0.0), z, dl, js.lensing_error(z, dl)),
+    )
+    terms = dz.forecast_terms(design, edited)
+    assert float(terms.snr[0]) > 100 and float(terms.weight[1]) < 1e-12
+    value, grad = jax.value_and_grad(lambda d: js.forecast(d, edited).sigma_H0_over_H0)(design)
+    assert np.isfinite(float(value))
+    for leaf in jax.tree.leaves(grad):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    assert n == edited.z.shape[0]
+
+
+def test_design_validation():
+    cfg = js.preset("C")
+    design = js.Design.from_config(cfg, **GRID)
+    with pytest.raises(ValueError, match="sigma_v"):
+        eqx.tree_at(lambda d: d.sigma_v, design, -0.1).__check_init__()
+    with pytest.raises(ValueError, match="prior must be one of"):
+        js.Design(design.network, 0.05, 0.1, 8.0, 1000.0, prior="flat")
+    with pytest.raises(ValueError, match="n_sources"):
+        js.population_sample(cfg, jax.random.key(0), 0)
+    assert jnp.asarray(design.sigma_v).dtype == jnp.float64 or isinstance(design.sigma_v, float)
