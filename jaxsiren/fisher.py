@@ -79,7 +79,9 @@ def event_fisher(ev: SourceParams, net: Network, wrt: tuple[str, ...], earth_rot
         return whitened_strain(with_parameters(ev, wrt, theta), net, earth_rotation).reshape(-1)
 
     jac = jax.jacfwd(strains)(parameter_values(ev, wrt))  # complex (n_det * n_freq, k)
-    return jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))
+    fim = jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))
+    # Symmetric by construction (the einsum rounds F_ij and F_ji apart, ~1e-12 relative).
+    return 0.5 * (fim + fim.T)
 
 
 def _fisher_chunk(ev, shared):

@@ -1,0 +1,172 @@
+"""Property tests of the public surface (hypothesis, bounded examples; issue 13 part 3).
+
+Over the whole physical range (v in [0, 1] including exactly 1, eta up to 1/4, z up to 10,
+any sky and polarization) the SNR and Fisher entry points give finite results or one clear
+error, never NaN; Fisher matrices are symmetric positive semi-definite; `distance_error`
+is finite and monotone in sigma_v; configurations and catalogs round-trip; fuzzed inputs
+end in one clear error (exit status 2 from the CLI). Each batch holds at most 8 events, so
+every example reuses one compiled chunk program (no compile per example).
+"""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import jaxsiren as js
+from jaxsiren import catalog, cli, config
+
+SETTINGS = settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+COSMO = js.FlatLambdaCDM(H0=67.8, Om=0.308)
+NET = js.network("ET+CE", n_freq=41)
+
+angle = st.floats(-10.0, 10.0, allow_nan=False)
+events = st.lists(
+    st.tuples(
+        st.floats(1e-3, 10.0),  # z
+        st.floats(0.5, 3.0),  # source-frame total mass [Msun]
+        st.one_of(st.just(0.25), st.floats(0.05, 0.25)),  # eta, including exactly 1/4
+        st.one_of(st.just(1.0), st.just(0.0), st.floats(0.0, 1.0)),  # v, including 0 and 1
+        angle, angle, angle,  # theta, phi, psi (any real: the patterns are periodic)
+        st.floats(0.0, 86164.0),  # t_c [s]
+    ),
+    min_size=1,
+    max_size=8,
+)  # fmt: skip
+
+
+def as_params(rows):
+    z, m, eta, v, theta, phi, psi, tc = (np.array(c, dtype=float) for c in zip(*rows, strict=True))
+    return js.SourceParams(
+        mc=m * eta**0.6 * (1 + z), eta=eta, dl=np.asarray(js.luminosity_distance(COSMO, z)),
+        theta=theta, phi=phi, psi=psi, v=v, tc=tc,
+    )  # fmt: skip
+
+
+@SETTINGS
+@given(events)
+def test_snr_and_fisher_are_finite_and_psd(rows):
+    ev = as_params(rows)
+    rho = np.asarray(js.snr(ev, NET))
+    assert np.all(np.isfinite(rho)) and np.all(rho >= 0)
+    fim = np.asarray(js.fisher_matrix(ev, NET, js.PARAMETER_NAMES))
+    assert np.all(np.isfinite(fim))
+    np.testing.assert_array_equal(fim, np.swapaxes(fim, -1, -2))
+    # PSD up to round-off: eigenvalues of the Jacobi-scaled matrix >= -1e-9 (double
+    # precision on entries spanning ~20 orders of magnitude, scaled to unit diagonal).
+    d = np.sqrt(np.einsum("nii->ni", fim))
+    scaled = fim / (d[:, :, None] * d[:, None, :])
+    assert np.all(np.linalg.eigvalsh(scaled) > -1e-9)
+
+
+@SETTINGS
+@given(
+    st.lists(st.tuples(st.floats(1e-3, 10.0), st.floats(-10.0, 10.0)), min_size=1, max_size=4),
+    st.floats(1e-4, 0.5),
+    st.floats(1.01, 10.0),
+)
+def test_distance_error_finite_and_monotone_in_sigma_v(rows, sigma_v, factor):
+    ev = as_params([(z, 2.7, 0.25, v, a, 2 * a, 3 * a, 100.0) for z, a in rows for v in (1.0, 0.9)])
+    fim = js.fisher_matrix(ev, NET)
+    narrow = np.asarray(js.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(sigma_v)).sigma)
+    wide = np.asarray(js.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(sigma_v * factor)).sigma)
+    assert np.all(np.isfinite(narrow)) and np.all(np.isfinite(wide))
+    # A wider prior never shrinks the error (1e-12 relative: round-off of equal values).
+    assert np.all(wide >= narrow * (1 - 1e-12))
+
+
+bad_value = st.one_of(
+    st.just(float("nan")), st.just(float("inf")), st.floats(-1e6, 0.0), st.floats(1.0001, 1e6)
+)
+
+
+@SETTINGS
+@given(st.sampled_from(["mc", "eta", "dl", "v"]), bad_value)
+def test_bad_source_parameters_raise_one_clear_error(field, value):
+    good = dict(mc=1.2, eta=0.24, dl=100.0, theta=1.0, phi=1.0, psi=1.0, v=0.5)
+    if field in ("mc", "dl") and np.isfinite(value) and value > 0:
+        value = -value  # any positive mass or distance is physical
+    if field == "eta" and np.isfinite(value) and 0 < value <= 0.25:
+        value = 0.3
+    ev = js.SourceParams(**{**good, field: value})
+    with pytest.raises(ValueError, match=field):
+        js.snr(ev, NET)
+
+
+@SETTINGS
+@given(
+    st.sampled_from(sorted(config.PRESETS)),
+    st.integers(1, 10**6),
+    st.integers(0, 2**31),
+    st.floats(1e-3, 1.0),
+)
+def test_configuration_round_trip(tmp_path_factory, name, n, seed, sigma_v):
+    cfg = config.preset(name).replace(n_events=n, seed=seed, sigma_v=sigma_v)
+    path = tmp_path_factory.mktemp("cfg") / "c.toml"
+    path.write_text(cfg.to_toml())
+    assert config.load_configuration(path) == cfg
+
+
+toml_junk = st.one_of(
+    st.text(max_size=60),
+    st.builds(
+        lambda k, v: f"{k} = {v}\n",
+        st.sampled_from(["network", "sigma_v", "n_events", "prior", "Om", "seed"]),
+        st.sampled_from(['"LIGO"', "-1", "2.5", '"flat"', "[1, 2]", "true", "1e400", '"x"']),
+    ),
+)
+
+
+@SETTINGS
+@given(toml_junk)
+def test_fuzzed_toml_is_one_clear_error_exit_2(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("fuzz") / "bad.toml"
+    path.write_text(text)
+    try:
+        config.load_configuration(path)
+    except ValueError as exc:
+        assert str(path) in str(exc) or "cannot read configuration" in str(exc)
+        out = tmp_path_factory.mktemp("o") / "c.csv"
+        assert cli.main(["--quiet", "simulate", str(path), "--events", "1", "--out", str(out)]) == 2
+        assert not out.exists()  # nothing half-written
+    # A file that happens to be valid is fine too (e.g. empty: every default).
+
+
+@pytest.fixture(scope="module")
+def small_cat():
+    return catalog.simulate_catalog(
+        jax.random.key(5), network=NET, population=js.Population(), prior=js.FaceOnPrior(0.05), cosmo=COSMO,
+        snr_threshold=8.0, n_events=12, batch_size=256, metadata={"configuration": {"name": "p"}},
+    )  # fmt: skip
+
+
+@SETTINGS
+@given(st.sampled_from([".csv", ".npz"]), st.lists(st.integers(0, 11), min_size=1, max_size=12, unique=True))
+def test_catalog_write_read_identity(tmp_path_factory, small_cat, suffix, idx):
+    sub = small_cat.subset(np.array(sorted(idx)))
+    path = tmp_path_factory.mktemp("cat") / f"c{suffix}"
+    back = js.read_catalog(js.write_catalog(sub, path))
+    for field in catalog.COLUMNS.values():
+        np.testing.assert_array_equal(getattr(back, field), getattr(sub, field))
+    assert back.n_drawn == sub.n_drawn and back.metadata == sub.metadata
+
+
+@SETTINGS
+@given(st.text(max_size=200))
+def test_fuzzed_csv_catalog_is_one_clear_error(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("csv") / "c.csv"
+    path.write_text(text)
+    with pytest.raises(ValueError, match="malformed catalog"):
+        js.read_catalog(path)
+    assert cli.main(["--quiet", "fit", str(path)]) == 2
+
+
+def test_v_exactly_one_with_no_prior_is_not_nan():
+    ev = as_params([(0.5, 2.7, 0.25, 1.0, 1.0, 2.0, 0.3, 0.0)])
+    err = js.distance_error(js.fisher_matrix(ev, NET), ev.dl, ev.v, None, method="posterior")
+    assert np.all(np.isfinite(np.asarray(err.sigma))) and math.isfinite(float(err.sigma[0]))
