@@ -6,6 +6,7 @@
     jaxsiren gp CATALOG [--out DIR]
     jaxsiren plot CATALOG [--out DIR]
     jaxsiren design CONFIG.toml|<preset> [--free gamma:CE-AUS,lat:CE-AUS,...] [--sigma-v-for 0.005]
+    jaxsiren design --preset [--fast] [--out DIR]     (the four worked design studies)
 
 Bad input ends with a one-line error and exit status 2 (``--debug`` shows the traceback).
 """
@@ -73,9 +74,10 @@ def cmd_reproduce(args, say):
         say(f"{stage:>9}: {s:.1f} s")
     a = res["catalogs"]
     say(
-        "sigma(H0)/H0 = " + ", ".join(f"{k} {v['sigma_H0_over_H0']:.2%}" for k, v in a.items())
+        "sigma(H0)/H0 = "
+        + ", ".join(f"{k} {v['sigma_H0_over_H0']:.2%}" for k, v in a.items())
         + f"; report in {out / 'REPORT.md'} ({time.perf_counter() - t0:.0f} s)"
-    )  # fmt: skip
+    )
 
 
 def cmd_simulate(args, say):
@@ -190,12 +192,16 @@ def cmd_design(args, say):
     from jaxsiren import optimise, plotting
     from jaxsiren._io import atomic_write
 
+    out = Path(args.out)
+    if args.preset:
+        return _design_studies(args, say, out)
+    if args.target is None:
+        raise ValueError("design: give a configuration (a preset or a TOML file), or --preset")
     cfg = _configuration(args.target)
     if args.seed is not None:
         cfg = cfg.replace(seed=args.seed)
     if args.free is None and args.sigma_v_for is None:
         raise ValueError("design: give --free KNOBS and/or --sigma-v-for TARGET")
-    out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"output directory {out} is a file")
     design = dz.Design.from_config(cfg)
@@ -203,9 +209,13 @@ def cmd_design(args, say):
     res = {"configuration": cfg.to_dict(), "n_sources": int(args.n_sources), "tau": dz.DEFAULT_TAU}
     base = dz.forecast(design, sample)
     res["initial"] = {"sigma_H0_over_H0": float(base.sigma_H0_over_H0), "sigma_Om": float(base.sigma_Om)}
-    lines = [f"# Design study: {cfg.name} ({cfg.network_name})", "",
-             f"{args.n_sources} sources (seed {cfg.seed}), smooth selection tau = {dz.DEFAULT_TAU}; "
-             f"initial sigma(H0)/H0 = {res['initial']['sigma_H0_over_H0']:.4%}.", ""]  # fmt: skip
+    lines = [
+        f"# Design study: {cfg.name} ({cfg.network_name})",
+        "",
+        f"{args.n_sources} sources (seed {cfg.seed}), smooth selection tau = {dz.DEFAULT_TAU}; "
+        f"initial sigma(H0)/H0 = {res['initial']['sigma_H0_over_H0']:.4%}.",
+        "",
+    ]
     figures = []
     if args.free:
         knobs = optimise.parse_knobs(design, args.free, box_deg=args.box_deg)
@@ -229,8 +239,14 @@ def cmd_design(args, say):
                 "slope": slope.tolist(),
             }
             deg = k.path[-1] in ("gamma", "latitude", "longitude")
-            fig = plotting.plot_design_scan(grid, sig, slope, k.name + (" [deg]" if deg else ""),
-                                            best["optimum"][i], 180 / math.pi if deg else 1.0)  # fmt: skip
+            fig = plotting.plot_design_scan(
+                grid,
+                sig,
+                slope,
+                k.name + (" [deg]" if deg else ""),
+                best["optimum"][i],
+                180 / math.pi if deg else 1.0,
+            )
             stem = k.name.replace(":", "_")
             figures += plotting.save(fig, out / f"scan_{stem}")
             lines.append(f"![{k.name}](scan_{stem}.png)")
@@ -238,12 +254,46 @@ def cmd_design(args, say):
         root = optimise.sigma_v_for(design, sample, args.sigma_v_for)
         res["sigma_v_for"] = root
         span = f"{root['reachable'][0]:.3%} to {root['reachable'][1]:.3%}"
-        lines += ["", f"sigma_v for sigma(H0)/H0 = {args.sigma_v_for:.3%}: {root['sigma_v']:.4g} "
-                  f"(sigma_v in [1e-4, 0.5] reaches {span})."]  # fmt: skip
+        lines += [
+            "",
+            f"sigma_v for sigma(H0)/H0 = {args.sigma_v_for:.3%}: {root['sigma_v']:.4g} "
+            f"(sigma_v in [1e-4, 0.5] reaches {span}).",
+        ]
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "design.json", lambda f: f.write(json.dumps(res, indent=1).encode()))
     atomic_write(out / "DESIGN.md", lambda f: f.write(("\n".join(lines) + "\n").encode()))
     say(f"design study -> {out / 'DESIGN.md'}")
+
+
+def _design_studies(args, say, out: Path):
+    import math
+
+    from jaxsiren import design_studies, plotting
+    from jaxsiren._io import atomic_write
+
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output directory {out} is a file")
+    t0 = time.perf_counter()
+    res = design_studies.run_studies(fast=args.fast, seed=args.seed or 0)
+    res["wall_time_s"] = time.perf_counter() - t0
+    out.mkdir(parents=True, exist_ok=True)
+    o = res["ce_aus_orientation"]
+    fig = plotting.plot_design_scan(
+        o["scan"]["gamma"],
+        o["scan"]["sigma"],
+        o["scan"]["slope"],
+        "gamma of CE-AUS [deg]",
+        o["gamma_only"]["best"]["optimum"][0],
+        180 / math.pi,
+    )
+    plotting.save(fig, out / "ce_aus_gamma")
+    text = design_studies.render_studies(res)
+    text += (
+        f"\nRun: `jaxsiren design --preset{' --fast' if args.fast else ''}`, {res['wall_time_s']:.0f} s.\n"
+    )
+    atomic_write(out / "design_studies.json", lambda f: f.write(json.dumps(res, indent=1).encode()))
+    atomic_write(out / "DESIGN_STUDIES.md", lambda f: f.write(text.encode()))
+    say(f"design studies ({res['wall_time_s']:.0f} s) -> {out / 'DESIGN_STUDIES.md'}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -270,7 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("catalog")
     pl.add_argument("--out", default=".")
     d = sub.add_parser("design", help="optimise sigma(H0)/H0 over design knobs (gradient-based)")
-    d.add_argument("target", help="a preset or a TOML configuration")
+    d.add_argument("target", nargs="?", help="a preset or a TOML configuration")
+    d.add_argument("--preset", action="store_true", help="run the four worked design studies instead")
+    d.add_argument("--fast", action="store_true", help="with --preset: 512 sources per sample, coarse grids")
     d.add_argument("--free", help="knobs, e.g. gamma:CE-AUS,lat:CE-AUS,lon:CE-AUS,noise:ET1,sigma_v")
     d.add_argument("--sigma-v-for", type=float, help="find the sigma_v giving this sigma(H0)/H0")
     d.add_argument("--n-sources", type=int, default=4096)

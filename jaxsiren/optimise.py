@@ -32,6 +32,9 @@ class Knob:
     """("detector", k, field) or ("design", field)."""
     lo: float
     hi: float
+    periodic: bool = False
+    """True for an arm angle: optimised without bounds (the patterns repeat with period
+    hi - lo up to sign), reported modulo the period."""
 
     def get(self, d: Design):
         if self.path[0] == "detector":
@@ -40,8 +43,8 @@ class Knob:
 
 
 def parse_knobs(design: Design, spec: str, *, box_deg: float = 10.0) -> tuple[Knob, ...]:
-    """Knobs from ``"gamma:CE-AUS,lat:CE-AUS,sigma_v"``. Boxes: gamma over [0, pi/2) (an L's
-    patterns repeat with period pi/2 up to sign, a V's with 2 pi/3: its span is used),
+    """Knobs from ``"gamma:CE-AUS,lat:CE-AUS,sigma_v"``. gamma is periodic over [0, pi/2) (an
+    L's tensor changes sign under gamma -> gamma + pi/2, so every SNR repeats; a V's span is 2 pi/3),
     lat/lon within `box_deg` of the current site, noise in [0.5, 2] x, sigma_v in
     [1e-3, 0.3], threshold in [4, 30]."""
     names = [d.name for d in design.network.detectors]
@@ -69,7 +72,7 @@ def parse_knobs(design: Design, spec: str, *, box_deg: float = 10.0) -> tuple[Kn
             "longitude": (x - box, x + box),
             "noise_scale": (0.5 * x, 2.0 * x),
         }[field]  # fmt: skip
-        knobs.append(Knob(item, ("detector", k, field), lo, hi))
+        knobs.append(Knob(item, ("detector", k, field), lo, hi, periodic=field == "gamma"))
     if not knobs:
         raise ValueError("--free: name at least one knob")
     return tuple(knobs)
@@ -84,14 +87,23 @@ def with_values(design: Design, knobs, x) -> Design:
 def _to_box(u, knobs):
     lo = jnp.array([k.lo for k in knobs])
     hi = jnp.array([k.hi for k in knobs])
-    return lo + (hi - lo) * jax.nn.sigmoid(u)
+    periodic = jnp.array([k.periodic for k in knobs])
+    return jnp.where(periodic, u, lo + (hi - lo) * jax.nn.sigmoid(u))
 
 
 def _from_box(x, knobs):
     lo = np.array([k.lo for k in knobs])
     hi = np.array([k.hi for k in knobs])
+    periodic = np.array([k.periodic for k in knobs])
     p = np.clip((np.asarray(x) - lo) / (hi - lo), 1e-6, 1 - 1e-6)
-    return np.log(p / (1 - p))
+    return np.where(periodic, np.asarray(x), np.log(p / (1 - p)))
+
+
+def _wrap(x, knobs):
+    """Periodic knobs brought back into [lo, hi)."""
+    return np.array(
+        [k.lo + (v - k.lo) % (k.hi - k.lo) if k.periodic else v for k, v in zip(knobs, x, strict=True)]
+    )
 
 
 def optimise(
@@ -113,7 +125,7 @@ def optimise(
     for x_start in starts:
         sol = optx.minimise(objective, solver, jnp.asarray(_from_box(x_start, knobs)), max_steps=max_steps,
                             throw=False)  # fmt: skip
-        x = np.asarray(_to_box(sol.value, knobs))
+        x = _wrap(np.asarray(_to_box(sol.value, knobs)), knobs)
         runs.append(
             {
                 "start": x_start.tolist(),

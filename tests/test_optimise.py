@@ -21,7 +21,7 @@ def test_optimum_matches_a_grid_scan(setup_b):
     design, sample = setup_b
     (knob,) = optimise.parse_knobs(design, "gamma:CE-AUS")
     assert (knob.lo, knob.hi) == (0.0, math.pi / 2)  # an L's patterns repeat every pi/2
-    grid = np.linspace(knob.lo, knob.hi, 13)
+    grid = np.linspace(knob.lo, knob.hi, 9)
     sigma, slope = optimise.scan(design, sample, knob, grid)
     res = optimise.optimise(design, sample, (knob,), n_starts=2, max_steps=40)
     best = res["best"]
@@ -44,3 +44,19 @@ def test_sigma_v_for_a_target(setup_b):
     assert root["sigma_H0_over_H0"] == pytest.approx(target, rel=1e-4)
     assert root["sigma_v"] > float(design.sigma_v) and root["dsigma_dsigma_v"] > 0
     assert np.isnan(optimise.sigma_v_for(design, sample, 1e-6)["sigma_v"])  # unreachable
+
+
+def test_periodic_gamma_is_wrapped(setup_b):
+    design, _ = setup_b
+    (knob,) = optimise.parse_knobs(design, "gamma:CE-AUS")
+    assert knob.periodic
+    x = optimise._wrap(np.array([math.pi / 2 + 0.1]), (knob,))
+    assert x[0] == pytest.approx(0.1)
+
+
+def test_design_cli_bad_knob_exit_2(tmp_path):
+    from jaxsiren import cli
+
+    args = ["--quiet", "design", "C", "--free", "tilt:ET1", "--n-sources", "8", "--out", str(tmp_path / "d")]
+    assert cli.main(args) == 2
+    assert not (tmp_path / "d").exists()

@@ -1,0 +1,183 @@
+"""Four design studies the paper could not do, as one run (`jaxsiren design --preset`).
+
+1. The sigma_v requirement: sigma(H0)/H0 and its derivative against sigma_v for ET and
+   ET+CE (configurations D and B), and the sigma_v a target precision needs.
+2. The best orientation (and site, within a box) of CE-AUS for configuration B: the
+   optimiser's optimum beside a brute-force grid scan in gamma, with autodiff tangents.
+3. ET as a triangle or as two L's (aligned, 45 deg) at the candidate sites, with and
+   without the two CE.
+4. Which detector's noise matters most: d sigma(H0)/d ln a_k for every detector of B.
+
+Every number comes from `jaxsiren.design.forecast` on a fixed population sample (its
+size is in the report); nothing is tabulated by hand.
+"""
+
+import math
+
+import jax
+import numpy as np
+
+from jaxsiren.config import preset
+from jaxsiren.design import DEFAULT_TAU, Design, forecast, population_sample
+from jaxsiren.optimise import optimise, parse_knobs, scan, sigma_v_for
+
+NETWORK_STUDY = (
+    "ET-Sardinia",
+    "ET-Meuse-Rhine",
+    "ET-2L",
+    "ET-2L-45",
+    "ET-Sardinia+CE",
+    "ET-Meuse-Rhine+CE",
+    "ET-2L+CE",
+    "ET-2L-45+CE",
+)
+SIGMA_V_TARGET = 0.005
+
+
+def _sample(cfg, n, seed):
+    return population_sample(cfg, jax.random.key(seed), n)
+
+
+def sigma_v_requirement(n_sources: int, seed: int = 0, n_grid: int = 9, target: float = SIGMA_V_TARGET):
+    out = {}
+    grid = np.geomspace(1e-3, 0.2, n_grid)
+    for label, name in (("ET+CE", "B"), ("ET", "D")):
+        cfg = preset(name)
+        design, sample = Design.from_config(cfg), _sample(cfg, n_sources, seed)
+        (knob,) = parse_knobs(design, "sigma_v")
+        sig, slope = scan(design, sample, knob, grid)
+        out[label] = {
+            "sigma_v": grid.tolist(),
+            "sigma_H0_over_H0": sig.tolist(),
+            "slope": slope.tolist(),
+            "root": sigma_v_for(design, sample, target),
+        }
+    return out
+
+
+def ce_aus_orientation(
+    n_sources: int, seed: int = 0, n_grid: int = 13, box_deg: float = 5.0, starts: int = 2
+):
+    cfg = preset("B")
+    design, sample = Design.from_config(cfg), _sample(cfg, n_sources, seed)
+    knobs = parse_knobs(design, "gamma:CE-AUS,lat:CE-AUS,lon:CE-AUS", box_deg=box_deg)
+    opt = optimise(design, sample, knobs, n_starts=starts)
+    gamma = knobs[0]
+    grid = np.linspace(gamma.lo, gamma.hi, n_grid)
+    sig, slope = scan(design, sample, gamma, grid)  # at the paper's site
+    g_only = optimise(design, sample, (gamma,), n_starts=starts)
+    return {
+        "optimum": opt,
+        "gamma_only": g_only,
+        "scan": {"gamma": grid.tolist(), "sigma": sig.tolist(), "slope": slope.tolist()},
+        "grid_spacing_deg": math.degrees(grid[1] - grid[0]),
+        "grid_best_deg": math.degrees(grid[int(np.argmin(sig))]),
+        "paper_gamma_deg": math.degrees(float(gamma.get(design))),
+    }
+
+
+def et_geometries(n_sources: int, seed: int = 0):
+    rows = {}
+    for net in NETWORK_STUDY:
+        cfg = preset("B" if "CE" in net else "D").replace(network=net, snr_threshold=None)
+        f = forecast(Design.from_config(cfg), _sample(cfg, n_sources, seed))
+        rows[net] = {
+            "snr_threshold": cfg.threshold,
+            "detected_fraction": float(f.detected_fraction),
+            "mean_sigma_dl_over_dl": float(f.mean_sigma_dl_over_dl),
+            "sigma_H0_over_H0": float(f.sigma_H0_over_H0),
+            "sigma_Om": float(f.sigma_Om),
+        }
+    return rows
+
+
+def noise_importance(n_sources: int, seed: int = 0):
+    cfg = preset("B")
+    design, sample = Design.from_config(cfg), _sample(cfg, n_sources, seed)
+    value, grad = jax.value_and_grad(lambda d: forecast(d, sample).sigma_H0_over_H0)(design)
+    return {
+        "sigma_H0_over_H0": float(value),
+        "dsigma_dln_a": {
+            d.name: float(g.noise_scale) * float(d.noise_scale)
+            for d, g in zip(design.network.detectors, grad.network.detectors, strict=True)
+        },
+    }
+
+
+def run_studies(*, fast: bool = False, seed: int = 0) -> dict:
+    """All four studies; `fast` uses 512 sources per sample (else 4096) and coarser grids."""
+    n = 512 if fast else 4096
+    return {
+        "n_sources": n,
+        "seed": seed,
+        "tau": DEFAULT_TAU,
+        "sigma_v_requirement": sigma_v_requirement(n, seed, n_grid=5 if fast else 9),
+        "ce_aus_orientation": ce_aus_orientation(n, seed, n_grid=7 if fast else 13),
+        "et_geometries": et_geometries(n, seed),
+        "noise_importance": noise_importance(n, seed),
+    }
+
+
+def render_studies(r: dict) -> str:
+    """The studies as Markdown (figures referenced by file name)."""
+    pct = lambda x: f"{100 * x:.3f}%"  # noqa: E731
+    lines = [
+        f"# Design studies ({r['n_sources']} sources per sample, seed {r['seed']}, tau = {r['tau']})",
+        "",
+    ]
+    lines += [
+        "## 1. The sigma_v requirement",
+        "",
+        "| network | sigma_v | sigma(H0)/H0 | d sigma(H0)/H0 / d sigma_v |",
+        "|---|---|---|---|",
+    ]
+    for net, s in r["sigma_v_requirement"].items():
+        for sv, v, g in zip(s["sigma_v"], s["sigma_H0_over_H0"], s["slope"], strict=True):
+            lines.append(f"| {net} | {sv:.4g} | {pct(v)} | {g:.4g} |")
+    lines.append("")
+    for net, s in r["sigma_v_requirement"].items():
+        root = s["root"]
+        lines.append(
+            f"* {net}: sigma(H0)/H0 = {pct(root['target'])} needs sigma_v = {root['sigma_v']:.4g} "
+            f"(optimistix bisection; slope there {root.get('dsigma_dsigma_v', float('nan')):.4g})."
+        )
+    o = r["ce_aus_orientation"]
+    best, g_only = o["optimum"]["best"], o["gamma_only"]["best"]
+    lines += [
+        "",
+        "## 2. Orientation and site of CE-AUS (configuration B)",
+        "",
+        f"* gamma alone: optimiser {math.degrees(g_only['optimum'][0]):.2f} deg, grid minimum "
+        f"{o['grid_best_deg']:.2f} deg (spacing {o['grid_spacing_deg']:.2f} deg); the paper's "
+        f"{o['paper_gamma_deg']:.1f} deg gives {pct(o['optimum']['initial_sigma_H0_over_H0'])}, the optimum "
+        f"{pct(g_only['sigma_H0_over_H0'])}.",
+        f"* gamma, latitude and longitude (box +-5 deg): gamma {math.degrees(best['optimum'][0]):.2f} deg, "
+        f"lat {math.degrees(best['optimum'][1]):.2f} deg, lon {math.degrees(best['optimum'][2]):.2f} deg, "
+        f"sigma(H0)/H0 = {pct(best['sigma_H0_over_H0'])}.",
+        "",
+        "![gamma scan](ce_aus_gamma.png)",
+        "",
+        "## 3. ET geometry, with and without CE",
+        "",
+        "| network | rho_th | detected | <sigma_dL/dL> | sigma(H0)/H0 | sigma(Om) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for net, e in r["et_geometries"].items():
+        lines.append(
+            f"| {net} | {e['snr_threshold']:g} | {e['detected_fraction']:.1%} | "
+            f"{e['mean_sigma_dl_over_dl']:.4f} | {pct(e['sigma_H0_over_H0'])} | {e['sigma_Om']:.4f} |"
+        )
+    ni = r["noise_importance"]
+    lines += [
+        "",
+        "## 4. Which detector's noise matters (configuration B)",
+        "",
+        f"sigma(H0)/H0 = {pct(ni['sigma_H0_over_H0'])}; d sigma(H0)/H0 / d ln a_k (a_k the noise amplitude; "
+        "x 0.01 = change for 1% more noise):",
+        "",
+        "| detector | d sigma / d ln a |",
+        "|---|---|",
+    ]
+    for name, g in ni["dsigma_dln_a"].items():
+        lines.append(f"| {name} | {g:.3e} |")
+    return "\n".join(lines) + "\n"
