@@ -138,6 +138,24 @@ class Posterior(eqx.Module):
         return {"posterior": {n: self.samples[..., i] for i, n in enumerate(self.names)}}
 
 
+def write_chains(post: Posterior, path) -> None:
+    """The chains as a .npz: one (chain, draw) array per parameter, plus rhat and ess.
+
+    ``arviz.from_dict({"posterior": read_chains(path)})`` opens it (`read_chains`).
+    """
+    from jaxsiren._io import atomic_write
+
+    arrays = {n: post.samples[..., i] for i, n in enumerate(post.names)}
+    extra = {"_rhat": post.rhat, "_ess": post.ess, "_names": np.array(post.names)}
+    atomic_write(path, lambda f: np.savez(f, **arrays, **extra))
+
+
+def read_chains(path) -> dict:
+    """{name: (chain, draw) array} from `write_chains`, the posterior group of arviz.from_dict."""
+    with np.load(path, allow_pickle=False) as data:
+        return {str(n): np.asarray(data[str(n)]) for n in data["_names"]}
+
+
 class DistanceModel(eqx.Module):
     """A fast flat-cosmology d_L(z_n) at fixed redshifts: Gauss-Legendre between sorted z.
 

@@ -201,41 +201,81 @@ def plot_lcdm_errors(subsets: dict, h0: float, target: float = 0.01) -> plt.Figu
     return fig
 
 
-def _contour_levels(h, fractions=(0.393, 0.865)):
-    """Density thresholds enclosing the given 2D mass fractions (1 and 2 sigma)."""
-    flat = np.sort(h.ravel())[::-1]
+def kde_2d(samples, n_grid: int = 80, pad: float = 0.15):
+    """Gaussian kernel density of 2-D samples on a grid: (x, y, density (n_grid, n_grid)).
+
+    Kernel: the samples' covariance times Scott's factor n^(-1/3) (2-D), evaluated exactly
+    (no binning) in chunks; the grid spans the samples' range padded by `pad` of it.
+    """
+    s = np.asarray(samples, dtype=float)
+    n = s.shape[0]
+    cov = np.cov(s.T) * n ** (-1.0 / 3.0)
+    inv = np.linalg.inv(cov)
+    lo, hi = s.min(0), s.max(0)
+    span = hi - lo
+    x = np.linspace(lo[0] - pad * span[0], hi[0] + pad * span[0], n_grid)
+    y = np.linspace(lo[1] - pad * span[1], hi[1] + pad * span[1], n_grid)
+    pts = np.stack(np.meshgrid(x, y, indexing="ij"), -1).reshape(-1, 2)
+    dens = np.zeros(pts.shape[0])
+    for i in range(0, n, 2000):
+        d = pts[:, None, :] - s[None, i : i + 2000, :]
+        dens += np.exp(-0.5 * np.einsum("pni,ij,pnj->pn", d, inv, d)).sum(1)
+    dens /= n * 2 * np.pi * np.sqrt(np.linalg.det(cov))
+    return x, y, dens.reshape(n_grid, n_grid)
+
+
+def credible_levels(density, fractions=(0.68, 0.95)):
+    """Density thresholds whose super-level sets hold the given fractions of the mass
+    (the highest-density credible regions), from a density on a uniform grid."""
+    flat = np.sort(np.asarray(density).ravel())[::-1]
     cum = np.cumsum(flat) / flat.sum()
-    return sorted(flat[np.searchsorted(cum, f)] for f in fractions)
+    return [float(flat[min(np.searchsorted(cum, f), flat.size - 1)]) for f in fractions]
+
+
+def _kde_1d(x, grid):
+    x = np.asarray(x, dtype=float)
+    bw = np.std(x) * x.size ** (-0.2)  # Scott's rule (1-D)
+    z = (grid[:, None] - x[None, :]) / bw
+    return np.exp(-0.5 * z**2).sum(1) / (x.size * bw * np.sqrt(2 * np.pi))
 
 
 def plot_posteriors(panels: dict, truth: tuple) -> plt.Figure:
-    """Paper Fig. mcmc: 1 and 2 sigma contours of (H0, Om) with marginals, per configuration.
+    """Paper Fig. mcmc: smoothed 68% and 95% credible regions of (H0, Om) with both
+    marginals and the truth, per configuration.
 
-    `panels` maps a title to {label: Posterior} (e.g. sigma_tot and 2 d_L/rho); `truth` is
-    the fiducial (H0, Om).
+    `panels` maps a title to {label: Posterior} (e.g. sigma_tot and 2 d_L/rho, drawn as the
+    paper's "simulation" and "2 d_L/rho" contours); `truth` is the fiducial (H0, Om).
+    Regions: the highest-density sets of a Gaussian KDE (`kde_2d`) holding 68% and 95%.
     """
     n = len(panels)
     fig, axes = plt.subplots(
-        2, n, figsize=(3.6 * n, 6.2), squeeze=False, gridspec_kw={"height_ratios": [1, 2.2]}
-    )
+        2, 2 * n, figsize=(4.2 * n, 4.6), squeeze=False,
+        gridspec_kw={"height_ratios": [1, 2.2], "width_ratios": [2.2, 1] * n},
+    )  # fmt: skip
     colors = ("tab:red", "tab:blue", "tab:green")
     for col, (title, posts) in enumerate(panels.items()):
-        ax_m, ax = axes[0, col], axes[1, col]
+        ax_h, ax, ax_o = axes[0, 2 * col], axes[1, 2 * col], axes[1, 2 * col + 1]
+        axes[0, 2 * col + 1].axis("off")
         for k, (label, post) in enumerate(posts.items()):
             s = post.samples.reshape(-1, 2)
-            h, xe, ye = np.histogram2d(s[:, 0], s[:, 1], bins=50)
-            xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
-            ax.contour(
-                xc, yc, h.T, levels=[*_contour_levels(h), h.max() + 1], colors=colors[k], linewidths=1.2
-            )
-            ax_m.hist(s[:, 0], bins=60, density=True, histtype="step", color=colors[k],
+            x, y, dens = kde_2d(s)
+            lv = credible_levels(dens)
+            ax.contour(x, y, dens.T, levels=sorted(lv), colors=colors[k], linewidths=(1.0, 1.6))
+            ax_h.plot(x, _kde_1d(s[:, 0], x), color=colors[k],
                       label=rf"{label}: $H_0 = {post.mean[0]:.2f} \pm {post.std[0]:.2f}$")  # fmt: skip
+            ax_o.plot(_kde_1d(s[:, 1], y), y, color=colors[k])
         ax.plot(*truth, "k+", ms=10)
+        ax_h.axvline(truth[0], color="k", lw=0.6)
+        ax_o.axhline(truth[1], color="k", lw=0.6)
         ax.set_xlabel(r"$H_0$ [km/s/Mpc]")
         ax.set_ylabel(r"$\Omega_m$")
-        ax_m.set_title(title, fontsize=10)
-        ax_m.legend(fontsize=6)
-        ax_m.set_yticks([])
+        ax_h.set_title(title, fontsize=10)
+        ax_h.legend(fontsize=6)
+        ax_h.set_yticks([])
+        ax_o.set_xticks([])
+        ax_o.set_yticklabels([])
+        ax_h.set_xlim(ax.get_xlim())
+        ax_o.set_ylim(ax.get_ylim())
     fig.tight_layout()
     return fig
 

@@ -22,6 +22,7 @@ from jaxsiren import pipeline, plotting
 from jaxsiren._io import atomic_write
 from jaxsiren.catalog import write_catalog
 from jaxsiren.config import preset
+from jaxsiren.inference import write_chains
 
 PAPER_CONFIGS = ("A", "B", "C", "D")
 FURTHER = {
@@ -136,6 +137,9 @@ def reproduce(
                 warnings.simplefilter("always", RuntimeWarning)
                 lcdm[k] = pipeline.lcdm_analysis(cats[k], cfg_of(k), n_resample=st.n_resample, nuts=st.nuts)
             run_warnings += [f"{k}: {w.message}" for w in caught]
+            (out / "chains").mkdir(parents=True, exist_ok=True)
+            for label in ("mcmc", "mcmc_sigma0"):  # readable by arviz.from_dict (read_chains)
+                write_chains(lcdm[k][label], out / "chains" / f"{k}_{label}.npz")
         report("lcdm", 4, 4)
     # 4. GP H(z) and OHD.
     gps = {}

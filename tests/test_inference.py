@@ -89,6 +89,40 @@ def test_nuts_recovers_truth_and_matches_fisher(posteriors):
     assert d["posterior"]["H0"].shape == (4, 800)
 
 
+def test_chains_export_opens_in_arviz(posteriors, tmp_path):
+    post = posteriors[0][0]
+    path = tmp_path / "chains.npz"
+    inference.write_chains(post, path)
+    back = inference.read_chains(path)
+    np.testing.assert_array_equal(back["H0"], post.samples[..., 0])
+    az = pytest.importorskip("arviz")
+    idata = az.from_dict(posterior=back)
+    assert idata.posterior["Om"].shape == (4, 800)
+
+
+def test_kde_credible_regions_hold_their_mass():
+    from jaxsiren import plotting
+
+    # Correlated Gaussian samples. The KDE is the Gaussian convolved with its kernel, i.e.
+    # N(mu, (1 + h^2) Sigma) with h^2 = n^(-1/3) (Scott), so its 68% / 95% regions hold
+    # 1 - exp(-(1 + h^2) c/2) of fresh samples (c the chi^2_2 quantiles 2.279, 5.991):
+    # 70.2% and 95.9% for n = 4000. Tolerance 2 points: binomial noise of 4000 fresh draws
+    # (0.7) plus the 80-point grid's level quantisation.
+    rng = np.random.default_rng(0)
+    cov = np.array([[1.0, 0.6], [0.6, 0.5]])
+    n = 4000
+    s = rng.multivariate_normal([67.8, 0.3], cov * 1e-2, size=n)
+    x, y, dens = plotting.kde_2d(s)
+    levels = plotting.credible_levels(dens)
+    fresh = rng.multivariate_normal([67.8, 0.3], cov * 1e-2, size=n)
+    ix = np.clip(np.rint((fresh[:, 0] - x[0]) / (x[1] - x[0])).astype(int), 0, x.size - 1)
+    iy = np.clip(np.rint((fresh[:, 1] - y[0]) / (y[1] - y[0])).astype(int), 0, y.size - 1)
+    inside = [np.mean(dens[ix, iy] >= lv) for lv in levels]
+    h2 = n ** (-1 / 3)
+    for frac, c in zip(inside, (2.2788, 5.9915), strict=True):
+        assert frac == pytest.approx(1 - np.exp(-(1 + h2) * c / 2), abs=0.02)
+
+
 def test_unconverged_chains_are_flagged():
     z, d, s = synthetic(20)
     with pytest.warns(RuntimeWarning, match="did not converge"):
