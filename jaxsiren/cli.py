@@ -1,6 +1,6 @@
 """The `jaxsiren` command: reproduce the paper, or run its stages one by one.
 
-    jaxsiren reproduce [--out DIR] [--fast] [--seed S]
+    jaxsiren reproduce [--out DIR] [--fast] [--seed S] [--resume]
     jaxsiren simulate CONFIG.toml|A|B|C|D|<preset> [--out FILE] [--events N] [--seed S]
     jaxsiren fit CATALOG [--out FILE]
     jaxsiren gp CATALOG [--out DIR]
@@ -67,7 +67,7 @@ def cmd_reproduce(args, say):
     out = Path(args.out)
     progress, bars = _progress_bars(args.quiet)
     t0 = time.perf_counter()
-    res = reproduce(out, fast=args.fast, seed=args.seed, progress=progress)
+    res = reproduce(out, fast=args.fast, seed=args.seed, progress=progress, resume=args.resume)
     for b in bars.values():
         b.close()
     for stage, s in res["wall_time_s"].items():
@@ -300,11 +300,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxsiren", description=__doc__.split("\n\n")[0])
     p.add_argument("--quiet", action="store_true", help="no progress bars or summaries")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="do not use the persistent compilation cache ($JAXSIREN_CACHE_DIR or ~/.cache/jaxsiren/jax)",
+    )
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("reproduce", help="every result of the paper into one directory")
     r.add_argument("--out", default="jaxsiren-results")
     r.add_argument("--fast", action="store_true", help="smaller catalogs and chains (a smoke run)")
     r.add_argument("--seed", type=int, default=0)
+    r.add_argument(
+        "--resume", action="store_true", help="reuse the finished stages in --out (same settings and code)"
+    )
     s = sub.add_parser("simulate", help="simulate one catalog")
     s.add_argument("target", help="a preset (A, B, C, D, ...) or a TOML configuration")
     s.add_argument("--out", help="catalog file (.csv or .npz; default NAME.csv)")
@@ -347,11 +355,41 @@ COMMANDS = {
 }
 
 
+def compile_cache_dir() -> Path:
+    """The persistent compilation cache of the CLI: $JAXSIREN_CACHE_DIR, else
+    $XDG_CACHE_HOME/jaxsiren/jax (default ~/.cache/jaxsiren/jax)."""
+    import os
+
+    if os.environ.get("JAXSIREN_CACHE_DIR"):
+        return Path(os.environ["JAXSIREN_CACHE_DIR"])
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "jaxsiren" / "jax"
+
+
+def enable_compile_cache(path: Path | None = None) -> Path:
+    """Turn on JAX's persistent compilation cache for this process (an entry point's
+    choice: the library itself never changes global JAX state). Programs that took more
+    than 0.2 s to compile are stored, so a new process reuses them."""
+    import jax
+
+    path = compile_cache_dir() if path is None else Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the CLI is an entry point: it needs float64
+    if not args.no_compile_cache:
+        try:
+            enable_compile_cache()
+        except OSError:  # an unwritable cache folder costs speed, not correctness
+            pass
 
     def say(msg):
         if not args.quiet:

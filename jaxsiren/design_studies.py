@@ -105,8 +105,8 @@ def noise_importance(n_sources: int, seed: int = 0):
 
 
 def run_studies(*, fast: bool = False, seed: int = 0) -> dict:
-    """All four studies; `fast` uses 512 sources per sample (else 4096) and coarser grids."""
-    n = 512 if fast else 4096
+    """All four studies; `fast` uses 512 sources per sample (else 2048) and coarser grids."""
+    n = 512 if fast else 2048
     return {
         "n_sources": n,
         "seed": seed,

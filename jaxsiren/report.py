@@ -6,12 +6,15 @@ tables with relative differences and Monte-Carlo scatter, the figures embedded, 
 seed and wall time per stage). Files appear complete or not at all.
 """
 
+import hashlib
 import json
 import math
+import pickle
 import platform
 import time
 import warnings
 from contextlib import contextmanager
+from importlib import resources
 from importlib.metadata import version
 from pathlib import Path
 
@@ -33,9 +36,9 @@ FURTHER = {
 
 
 class Settings:
-    """Sizes of a run: the paper's (full) or a smoke run (fast)."""
+    """Sizes of a run: the paper's (full) or a smoke run (fast); `overrides` replace any."""
 
-    def __init__(self, fast: bool):
+    def __init__(self, fast: bool, **overrides):
         self.fast = fast
         self.n_events = 100 if fast else 1000
         self.scatter_seeds = 0 if fast else 4  # extra seeds for the catalog-to-catalog scatter
@@ -43,6 +46,53 @@ class Settings:
         self.n_resample = 20 if fast else 200
         self.n_angles = 16 if fast else 1024
         self.gp_starts = 1 if fast else 4
+        for k, v in overrides.items():
+            if not hasattr(self, k):
+                raise ValueError(f"unknown setting {k!r}")
+            setattr(self, k, v)
+
+
+def code_version() -> str:
+    """jaxsiren's version and a hash of its source files: what made a stored stage."""
+    h = hashlib.sha256()
+    for f in sorted(resources.files("jaxsiren").iterdir(), key=lambda p: p.name):
+        if f.name.endswith(".py"):
+            h.update(f.name.encode() + f.read_bytes())
+    return f"{version('jaxsiren')}+{h.hexdigest()[:16]}"
+
+
+class StageStore:
+    """Finished units of work of a run, kept in ``OUT/stages/UNIT.pkl``.
+
+    Each file holds the unit's result with the fingerprint (settings, seed, code version)
+    of the run that made it, and is written atomically, so an interrupted run leaves only
+    complete files. With `resume`, a unit whose file exists, unpickles and carries this
+    run's fingerprint is loaded instead of recomputed; anything else is redone.
+    """
+
+    def __init__(self, out: Path, fingerprint: dict, resume: bool):
+        self.dir, self.fingerprint, self.resume = out / "stages", fingerprint, resume
+        self.loaded: list[str] = []
+
+    def __call__(self, unit: str, compute):
+        path = self.dir / f"{unit}.pkl"
+        if self.resume and path.is_file():
+            try:
+                with open(path, "rb") as f:
+                    rec = pickle.load(f)
+                if rec.get("fingerprint") == self.fingerprint:
+                    self.loaded.append(unit)
+                    return rec["value"]
+            except Exception:  # unreadable or from another version: redo it
+                pass
+        value = compute()
+        record = {"fingerprint": self.fingerprint, "value": jax.tree.map(_to_host, value)}
+        atomic_write(path, lambda f: pickle.dump(record, f, protocol=pickle.HIGHEST_PROTOCOL))
+        return value
+
+
+def _to_host(x):
+    return np.asarray(x) if isinstance(x, jax.Array) else x
 
 
 def _clean(x):
@@ -65,11 +115,21 @@ def _write_text(path: Path, text: str) -> Path:
 
 
 def reproduce(
-    out: str | Path = "jaxsiren-results", *, fast: bool = False, seed: int = 0, progress=None
+    out: str | Path = "jaxsiren-results",
+    *,
+    fast: bool = False,
+    seed: int = 0,
+    progress=None,
+    resume: bool = False,
+    settings: dict | None = None,
 ) -> dict:
     """Run the whole paper into `out`; returns the results dictionary (also results.json).
 
     `progress(stage, i, n)` is called as work proceeds (the CLI draws bars with it).
+    Every catalog, scatter seed, Lambda-CDM analysis and GP is kept in ``out/stages``
+    (`StageStore`); with `resume`, those made by the same settings and code are reused, so
+    an interrupted run continues where it stopped and ends with the same results.json.
+    `settings` overrides the run sizes of `Settings` (e.g. for tests).
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -77,7 +137,8 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     (out / "catalogs").mkdir(exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
-    st = Settings(fast)
+    st = Settings(fast, **(settings or {}))
+    store = StageStore(out, {"settings": _clean(vars(st)), "seed": seed, "code": code_version()}, resume)
     wall: dict[str, float] = {}
     figures: list[str] = []
     report = progress or (lambda stage, i, n: None)
@@ -104,7 +165,7 @@ def reproduce(
     with stage("catalogs"):
         for i, name in enumerate(names):
             report("catalogs", i, len(names))
-            cats[name] = pipeline.simulate(cfg_of(name))
+            cats[name] = store(f"catalog_{name}", lambda name=name: pipeline.simulate(cfg_of(name)))
             write_catalog(cats[name], out / "catalogs" / f"{name}.csv")
         report("catalogs", len(names), len(names))
     # 2. Catalog-to-catalog scatter: A-D with further seeds (statistics, Fisher, GP depth).
@@ -115,28 +176,24 @@ def reproduce(
         for j, s in enumerate(seeds):
             for i, k in enumerate(PAPER_CONFIGS):
                 report("scatter", j * len(PAPER_CONFIGS) + i, total)
-                c = cfg_of(k, s)
-                cat = pipeline.simulate(c)
-                extra[k].append(
-                    {
-                        "acceptance_rate": cat.acceptance_rate,
-                        **dict(zip(("snr_mean", "snr_std"), cat.snr_stats(), strict=True)),
-                        **pipeline.fisher_summary(cat, c),
-                        "gp_z_10pct": pipeline.gp_analysis(cat, c, n_starts=1)["gp_z_10pct"],
-                    }
-                )
+                extra[k].append(store(f"scatter_{k}_{s}", lambda k=k, s=s: _scatter_entry(cfg_of(k, s))))
         report("scatter", total, total)
     # 3. Lambda-CDM: Fisher, subsets, NUTS.
     lcdm, run_warnings = {}, []
     with stage("lcdm"):
         for i, k in enumerate(PAPER_CONFIGS):
             report("lcdm", i, 4)
+
             # A chain that does not converge is reported as such (Posterior.converged and the
             # report's table), not a reason to abandon the run: keep its warning as a record.
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", RuntimeWarning)
-                lcdm[k] = pipeline.lcdm_analysis(cats[k], cfg_of(k), n_resample=st.n_resample, nuts=st.nuts)
-            run_warnings += [f"{k}: {w.message}" for w in caught]
+            def analyse(k=k):
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always", RuntimeWarning)
+                    res = pipeline.lcdm_analysis(cats[k], cfg_of(k), n_resample=st.n_resample, nuts=st.nuts)
+                return res, [f"{k}: {w.message}" for w in caught]
+
+            lcdm[k], caught = store(f"lcdm_{k}", analyse)
+            run_warnings += caught
             (out / "chains").mkdir(parents=True, exist_ok=True)
             for label in ("mcmc", "mcmc_sigma0"):  # readable by arviz.from_dict (read_chains)
                 write_chains(lcdm[k][label], out / "chains" / f"{k}_{label}.npz")
@@ -146,8 +203,10 @@ def reproduce(
     with stage("gp"):
         for i, k in enumerate(PAPER_CONFIGS):
             report("gp", i, 5)
-            gps[k] = pipeline.gp_analysis(cats[k], cfg_of(k), n_starts=st.gp_starts)
-        ohd = pipeline.ohd_analysis()
+            gps[k] = store(
+                f"gp_{k}", lambda k=k: pipeline.gp_analysis(cats[k], cfg_of(k), n_starts=st.gp_starts)
+            )
+        ohd = store("ohd", pipeline.ohd_analysis)
         report("gp", 5, 5)
     # 5. Further comparisons (Fisher of each variant catalog).
     further = {}
@@ -203,6 +262,7 @@ def reproduce(
         fig(plotting.plot_error_pairs(iota, labels=("iota prior", "v prior")), "error_v_iota_BD")
     results = _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall)
     results["warnings"] = run_warnings
+    results["resumed_units"] = store.loaded
     _write_text(out / "results.json", json.dumps(_clean(results), indent=1))
     _write_text(out / "REPORT.md", render_report(results))
     return results
@@ -212,6 +272,16 @@ def _posterior_summary(post):
     if not post.converged:
         return None  # R-hat > 1.01: not reported (the flag says why)
     return {n: [float(post.mean[i]), float(post.std[i])] for i, n in enumerate(post.names)}
+
+
+def _scatter_entry(c) -> dict:
+    cat = pipeline.simulate(c)
+    return {
+        "acceptance_rate": cat.acceptance_rate,
+        **dict(zip(("snr_mean", "snr_std"), cat.snr_stats(), strict=True)),
+        **pipeline.fisher_summary(cat, c),
+        "gp_z_10pct": pipeline.gp_analysis(cat, c, n_starts=1)["gp_z_10pct"],
+    }
 
 
 def _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall):

@@ -2,7 +2,13 @@
 
 import json
 import math
+import os
 import re
+import signal
+import subprocess
+import sys
+import threading
+import time
 
 import pytest
 
@@ -20,9 +26,46 @@ def _numbers(x):
         yield x
 
 
-def test_reproduce_fast(tmp_path):
-    out = tmp_path / "results"
-    assert cli.main(["--quiet", "reproduce", "--fast", "--out", str(out)]) == 0
+def _comparable(path):
+    res = json.loads(path.read_text())
+    res.pop("wall_time_s")
+    res.pop("resumed_units")
+    return res
+
+
+def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
+    """reproduce --fast end to end; then a second run, SIGKILLed (no cleanup runs) once its
+    catalogs are stored, resumed with --resume: it must reuse the stored stages, never a
+    partial file, and end with the uninterrupted run's results.json."""
+    out, part = tmp_path / "results", tmp_path / "part"
+    cmd = [sys.executable, "-m", "jaxsiren.cli", "--quiet", "--no-compile-cache", "reproduce", "--fast"]
+    victim = subprocess.Popen(
+        [*cmd, "--out", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    killed = []
+
+    def kill_after_catalogs():  # runs beside the uninterrupted run below
+        deadline = time.monotonic() + 600
+        while not (part / "stages" / "catalog_D-jet.pkl").exists():  # the last catalog
+            if victim.poll() is not None or time.monotonic() > deadline:
+                return
+            time.sleep(0.2)
+        time.sleep(1.0)
+        os.kill(victim.pid, signal.SIGKILL)
+        killed.append(victim.wait())
+
+    watcher = threading.Thread(target=kill_after_catalogs)
+    watcher.start()
+    assert cli.main(["--quiet", "--no-compile-cache", "reproduce", "--fast", "--out", str(out)]) == 0
+    watcher.join()
+    assert killed == [-signal.SIGKILL]
+    assert not (part / "results.json").exists()
+    args = ["--quiet", "--no-compile-cache", "reproduce", "--fast", "--resume", "--out", str(part)]
+    assert cli.main(args) == 0
+    assert _comparable(part / "results.json") == _comparable(out / "results.json")
+    resumed = json.loads((part / "results.json").read_text())["resumed_units"]
+    assert {"catalog_A", "catalog_D-jet"} <= set(resumed)
+    assert json.loads((out / "results.json").read_text())["resumed_units"] == []
     report = (out / "REPORT.md").read_text()
     # Every file the report names exists.
     named = re.findall(r"\]\(([^)]+)\)", report)

@@ -59,12 +59,12 @@ def net_et_small():
 
 
 def test_one_compile_for_every_batch_size(pool, net_et_small):
-    js.fisher_matrix(take(pool, 0, 1000), net_et_small)  # compiles the chunk program
+    js.fisher_matrix(take(pool, 0, 1000), net_et_small)  # compile both chunk programs
+    js.snr(take(pool, 0, 1000), net_et_small)
     with count_compiles() as n:
         out = {m: np.asarray(js.fisher_matrix(take(pool, 0, m), net_et_small)) for m in (1001, 1002, 2000)}
         rho = {m: np.asarray(js.snr(take(pool, 0, m), net_et_small)) for m in (1000, 1001, 1002, 2000)}
-    # snr's own chunk program is the one new executable.
-    assert n[0] == 1
+    assert n[0] == 0
     # An event's result does not depend on the batch it came in (bit for bit).
     np.testing.assert_array_equal(out[1001][:1000], out[2000][:1000])
     np.testing.assert_array_equal(

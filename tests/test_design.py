@@ -90,7 +90,9 @@ def test_gradient_against_central_differences(name, cosmo):
 
 
 def test_no_nan_at_the_edges(setup_c):
-    cfg, _, sample, design = setup_c
+    cfg, _, _, design = setup_c
+    # 256 sources, as in the ET gradient test: the compiled gradient is shared.
+    sample = js.population_sample(cfg, jax.random.key(3), 256)
     n = sample.z.shape[0]
     # v = 1 exactly (xi = 0), a source far above threshold (z = 0.01) and one with zero
     # weight (z = 9.5, rho << rho_th).
