@@ -31,7 +31,7 @@ from jaxsiren.detectors import (
     et_triangle,
     position,
 )
-from jaxsiren.fisher import Inverse, fisher_matrix, invert_fisher
+from jaxsiren.fisher import Inverse, MarginalFisher, fisher_matrix, invert_fisher, marginal_fisher
 from jaxsiren.gp import fit_gp, hubble_from_distances, reconstruct
 from jaxsiren.inference import cosmology_fisher, fisher_sigmas, sample_posterior
 from jaxsiren.network import Network, network, snr, whitened_strain
@@ -62,6 +62,8 @@ from jaxsiren.waveform import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "MarginalFisher",
+    "marginal_fisher",
     "Design",
     "Forecast",
     "PopulationSample",

@@ -138,3 +138,81 @@ def invert_fisher(fim: Float[Array, "*n k k"]) -> Inverse:
     inv_scaled = jax.scipy.linalg.cho_solve((chol, True), jnp.broadcast_to(eye, scaled.shape))
     err = jnp.max(jnp.abs(scaled @ inv_scaled - eye), axis=(-2, -1))
     return Inverse(cov=inv_scaled / (d[..., :, None] * d[..., None, :]), rel_error=err)
+
+
+class MarginalFisher(eqx.Module):
+    """A Fisher matrix marginalised onto some parameters, with how far to trust it."""
+
+    fim: Float[Array, "*n k k"]
+    """Schur complement onto `keep` (in its order)."""
+    keep: tuple[str, ...] = eqx.field(static=True)
+    rel_error: Float[Array, "*n"]
+    """max |A A^+ - I| of the Jacobi-scaled nuisance block A (0 when exactly invertible)."""
+    condition: Float[Array, "*n"]
+    """Condition number of the Jacobi-scaled nuisance block."""
+    ill_conditioned: Array
+    """True where the condition exceeds 1e12 or rel_error 1e-6: treat the result with care."""
+
+
+MAX_CONDITION = 1e12
+
+
+def marginal_fisher(
+    fim: Float[Array, "*n k k"],
+    wrt: tuple[str, ...],
+    keep: tuple[str, ...] = PAPER_PARAMETERS,
+    prior: dict[str, float] | None = None,
+) -> MarginalFisher:
+    r"""Marginalise a Fisher matrix over the parameters of `wrt` not in `keep`.
+
+    $F_{marg} = F_{kk} - F_{kn} (F_{nn} + P)^{-1} F_{nk}$, the Schur complement, after adding
+    Gaussian priors $P = \mathrm{diag}(1/\sigma_j^2)$ on the nuisance parameters: `prior`
+    maps a parameter name to its prior width in that parameter's units (e.g. ``{"tc":
+    0.01}`` for a GRB trigger time known to 10 ms). A width of 0 means known exactly (the
+    parameter is held fixed: the paper's assumption for all of them); inf or absent means no
+    prior. The result plugs into `jaxsiren.distance_error` unchanged.
+
+    The nuisance block is inverted after Jacobi scaling by eigendecomposition, its
+    eigenvalues below 1e-14 of the largest dropped (a pseudo-inverse), so the result is
+    finite for any input; `ill_conditioned` flags where that mattered.
+    """
+    require_x64("jaxsiren.marginal_fisher")
+    wrt, keep = tuple(wrt), tuple(keep)
+    missing = [p for p in keep if p not in wrt]
+    if missing or not keep:
+        raise ValueError(f"keep must name parameters of wrt {wrt}; not there: {missing or keep}")
+    prior = dict(prior or {})
+    bad = [p for p in prior if p not in wrt or p in keep]
+    if bad:
+        raise ValueError(f"prior names {bad}, which are not nuisance parameters of wrt {wrt}")
+    for p, s in prior.items():
+        if not s >= 0:
+            raise ValueError(f"prior width of {p} must be >= 0 (0: known exactly; inf: free), got {s!r}")
+    free = [p for p in wrt if p not in keep and prior.get(p, jnp.inf) > 0]
+    fim = jnp.asarray(fim)
+    ik = jnp.array([wrt.index(p) for p in keep])
+    f_kk = fim[..., ik[:, None], ik[None, :]]
+    if not free:
+        zeros = jnp.zeros(fim.shape[:-2])
+        return MarginalFisher(f_kk, keep, zeros, jnp.ones(fim.shape[:-2]), zeros.astype(bool))
+    inn = jnp.array([wrt.index(p) for p in free])
+    precision = jnp.array(
+        [1.0 / prior[p] ** 2 if p in prior and jnp.isfinite(prior[p]) else 0.0 for p in free]
+    )
+    a = fim[..., inn[:, None], inn[None, :]] + jnp.diag(precision)
+    b = fim[..., ik[:, None], inn[None, :]]
+    d = jnp.sqrt(jnp.maximum(jnp.diagonal(a, axis1=-2, axis2=-1), 1e-300))
+    scaled = a / (d[..., :, None] * d[..., None, :])
+    lam, vec = jnp.linalg.eigh(scaled)
+    top = jnp.max(jnp.abs(lam), axis=-1, keepdims=True)
+    ok = lam > 1e-14 * top
+    inv_lam = jnp.where(ok, 1.0 / jnp.where(ok, lam, 1.0), 0.0)
+    inv_scaled = jnp.einsum("...ij,...j,...kj->...ik", vec, inv_lam, vec)
+    eye = jnp.eye(len(free))
+    rel_error = jnp.max(jnp.abs(scaled @ inv_scaled - eye), axis=(-2, -1))
+    condition = top[..., 0] / jnp.maximum(jnp.min(jnp.abs(lam), axis=-1), 1e-300 * top[..., 0])
+    bs = b / d[..., None, :]
+    schur = f_kk - bs @ inv_scaled @ jnp.swapaxes(bs, -1, -2)
+    schur = 0.5 * (schur + jnp.swapaxes(schur, -1, -2))
+    flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
+    return MarginalFisher(schur, keep, rel_error, condition, flag)

@@ -128,13 +128,14 @@ def test_depth_is_the_upward_crossing_inside_the_data():
 
 
 def test_depth_on_a_catalog_whose_gp_is_poor_at_low_z():
-    # No event below z = 0.6: the GP's H(z) is uncertain at z -> 0 (15%); the depth must
-    # come from the upward crossing at high z, where the 5% distances run out (2.92).
+    # No event below z = 0.6: the GP's H(z) is uncertain at z -> 0 (13%); the depth must
+    # come from the upward crossing at high z, where the 8% distances run out (2.85).
+    # 300 events, as in test_sampling_agrees_with_linear_propagation: one compiled fit.
     cosmo = js.FlatLambdaCDM(H0=67.8, Om=0.308)
     rng = np.random.default_rng(2)
-    z = np.sort(rng.uniform(0.6, 3.0, 200))
+    z = np.sort(rng.uniform(0.6, 3.0, 300))
     dl = np.asarray(js.luminosity_distance(cosmo, z))
-    sig = 0.05 * dl
+    sig = 0.08 * dl
     fit = gp.fit_gp(z, dl + sig * rng.normal(size=z.size), sig, n_starts=1)
     zg = np.linspace(0.0, 3.0, 121)
     h = gp.hubble_from_distances(gp.reconstruct(fit, zg))

@@ -89,10 +89,14 @@ bad_value = st.one_of(
 @given(st.sampled_from(["mc", "eta", "dl", "v"]), bad_value)
 def test_bad_source_parameters_raise_one_clear_error(field, value):
     good = dict(mc=1.2, eta=0.24, dl=100.0, theta=1.0, phi=1.0, psi=1.0, v=0.5)
-    if field in ("mc", "dl") and np.isfinite(value) and value > 0:
-        value = -value  # any positive mass or distance is physical
-    if field == "eta" and np.isfinite(value) and 0 < value <= 0.25:
-        value = 0.3
+    # Move a drawn value that happens to be physical out of its field's range.
+    if np.isfinite(value):
+        if field in ("mc", "dl") and value > 0:
+            value = -value
+        elif field == "eta" and 0 < value <= 0.25:
+            value = 0.3
+        elif field == "v" and abs(value) <= 1:
+            value = -1.0 - abs(value) - 1e-3
     ev = js.SourceParams(**{**good, field: value})
     with pytest.raises(ValueError, match=field):
         js.snr(ev, NET)

@@ -1,0 +1,82 @@
+"""The full Fisher marginalised onto (d_L, v): Schur complement with nuisance priors (issue 11 part 2)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsiren as js
+from jaxsiren import fisher
+
+WRT = js.PARAMETER_NAMES  # tc, phic, mc, eta, theta, phi, psi, v, dl
+
+
+@pytest.fixture(scope="module")
+def loud(cosmo):
+    # A loud, inclined event (rho ~ 300 on ET+CE): well conditioned in all nine parameters.
+    ev = js.SourceParams(mc=1.2 * 1.05, eta=0.24, dl=js.luminosity_distance(cosmo, 0.05), theta=1.1, phi=2.3,
+                         psi=0.4, v=0.5, tc=2000.0, phic=0.7)  # fmt: skip
+    net = js.network("ET+CE", n_freq=41)
+    return ev, net, js.fisher_matrix(ev, net, WRT)
+
+
+def test_schur_complement_is_the_block_of_the_inverse(loud):
+    _, _, fim = loud
+    m = js.marginal_fisher(fim, WRT, keep=("dl", "v"))
+    assert not bool(m.ill_conditioned)
+    cov = np.linalg.inv(np.asarray(fim, dtype=np.float64))
+    idx = [WRT.index("dl"), WRT.index("v")]
+    block = cov[np.ix_(idx, idx)]
+    # Relative to each entry's scale: the 9x9 inverse loses ~log10(cond) ~ 6 digits.
+    np.testing.assert_allclose(np.linalg.inv(np.asarray(m.fim)), block, rtol=1e-6)
+
+
+def test_zero_and_infinite_widths(loud):
+    _, _, fim = loud
+    nuisance = [p for p in WRT if p not in ("dl", "v")]
+    known = js.marginal_fisher(fim, WRT, prior={p: 0.0 for p in nuisance})
+    # All nuisances known exactly: the paper's (d_L, v) block, exactly.
+    idx = jnp.array([WRT.index("dl"), WRT.index("v")])
+    np.testing.assert_array_equal(np.asarray(known.fim), np.asarray(fim)[np.ix_(idx, idx)])
+    free = js.marginal_fisher(fim, WRT, prior={p: np.inf for p in nuisance})
+    plain = js.marginal_fisher(fim, WRT)
+    np.testing.assert_array_equal(np.asarray(free.fim), np.asarray(plain.fim))
+    # A finite prior lies between: more information than none, less than knowing.
+    mid = js.marginal_fisher(fim, WRT, prior={"tc": 1e-3, "theta": 1e-3, "phi": 1e-3})
+    s = lambda m: np.sqrt(np.linalg.inv(np.asarray(m.fim))[0, 0])  # noqa: E731
+    assert s(known) < s(mid) < s(plain)
+
+
+def test_marginal_sigma_dl_against_finite_differences(loud):
+    ev, net, fim = loud
+    # Independent: central differences of the whitened strains (steps as in
+    # test_fisher.py: phase changes ~1e-4..1e-3 rad, far above round-off) and numpy's inverse.
+    x0 = fisher.parameter_values(ev, WRT)
+    steps = jnp.array([1e-7, 1e-6, 1e-8 * float(ev.mc), 1e-8, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6 * float(ev.dl)])
+
+    def strains(x):
+        return js.whitened_strain(fisher.with_parameters(ev, WRT, x), net).reshape(-1)
+
+    cols = [(strains(x0 + jnp.zeros(9).at[i].set(steps[i])) - strains(x0 - jnp.zeros(9).at[i].set(steps[i])))
+            / (2 * steps[i]) for i in range(9)]  # fmt: skip
+    jac = np.asarray(jnp.stack(cols, -1))
+    fd = np.real(jac.conj().T @ jac)
+    sigma_fd = np.sqrt(np.linalg.inv(fd)[WRT.index("dl"), WRT.index("dl")])
+    m = js.marginal_fisher(fim, WRT)
+    sigma = np.sqrt(np.linalg.inv(np.asarray(m.fim))[0, 0])
+    # The FD Fisher agrees to ~1e-5 of the diagonal; marginalising amplifies that by the
+    # conditioning of the nuisance block (cond ~ 1e6 scaled): 1e-3 relative.
+    assert sigma == pytest.approx(sigma_fd, rel=1e-3)
+    err = js.distance_error(m.fim, ev.dl, ev.v, js.FaceOnPrior(0.05))
+    assert np.isfinite(float(err.sigma))
+
+
+def test_degenerate_nuisances_are_flagged_not_nan():
+    # phi_c and psi enter a face-on signal only through one combination: singular block.
+    f = np.diag([1.0, 1.0, 4.0, 9.0])
+    f[0, 1] = f[1, 0] = 1.0  # (a, b) perfectly degenerate
+    m = js.marginal_fisher(jnp.asarray(f), ("a", "b", "dl", "v"), keep=("dl", "v"))
+    assert bool(m.ill_conditioned) and np.all(np.isfinite(np.asarray(m.fim)))
+    with pytest.raises(ValueError, match="keep must name"):
+        js.marginal_fisher(jnp.asarray(f), ("a", "b", "dl", "v"), keep=("mc",))
+    with pytest.raises(ValueError, match="prior width of a"):
+        js.marginal_fisher(jnp.asarray(f), ("a", "b", "dl", "v"), prior={"a": -1.0})
