@@ -61,9 +61,10 @@ class Design(eqx.Module):
     """The continuous knobs of a study (pytree leaves) and its structural choices (static).
 
     Leaves: ``network.detectors[k].latitude / .longitude / .gamma / .zeta / .noise_scale``
-    (rad; noise_scale a: S_n -> a^2 S_n), `sigma_v`, `sigma_iota` [rad], `snr_threshold`,
+    (rad; noise_scale a: S_n -> a^2 S_n), ``network.f_low`` [Hz] (the inner products' lower
+    limit, >= the grid's start f_lower), `sigma_v`, `sigma_iota` [rad], `snr_threshold`,
     `n_events`. The detectors' noise tables and the quadrature grids are leaves too but are
-    held fixed by `forecast` (zero gradient). The network's f_lower is structural (its grid).
+    held fixed by `forecast` (zero gradient).
     """
 
     network: Network

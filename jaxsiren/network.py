@@ -50,9 +50,12 @@ class Network(eqx.Module):
     detectors: tuple[Detector, ...]
     grids: tuple[ProductGrid | None, ...]
     """Per detector, the shared product-integration grid (None for rule="simpson")."""
+    f_low: float
+    """Lower limit of the inner products [Hz], >= f_lower: a float leaf (a design knob,
+    differentiable). The integral starts there exactly, inside the grid laid from f_lower."""
     name: str = eqx.field(static=True)
     f_lower: float = eqx.field(static=True)
-    """Lower cut-off of the inner products [Hz] (the paper's f_lower)."""
+    """Start of the frequency grid [Hz] (the paper's f_lower; the default f_low)."""
     n_freq: int = eqx.field(static=True)
     """Quadrature nodes per detector (and event)."""
     rule: str = eqx.field(static=True)
@@ -77,6 +80,7 @@ class Network(eqx.Module):
             raise ValueError(f"f_lower [Hz] must be > 0, got {f_lower}")
         self.detectors = tuple(detectors)
         self.name, self.f_lower, self.n_freq, self.rule = name, float(f_lower), int(n_freq), rule
+        self.f_low = float(f_lower)
         if rule == "product":
             cache = {}
             for d in self.detectors:  # co-located twins (ET) share one grid object
@@ -157,9 +161,19 @@ def detector_grid(net: Network, k: int, f_upper):
     det, grid = net.detectors[k], net.grids[k]
     if grid is not None:
         f = jnp.exp(jnp.asarray(grid.u_nodes))
-        omega = jnp.maximum(product_weights(grid, jnp.log(f_upper)), 0.0)
-        return f, 2.0 * f ** (7.0 / 6.0) * jnp.sqrt(omega) / det.noise_scale
-    lo = jnp.maximum(math.log(net.f_lower), det.noise.log_f[0])
+        # The integral from f_low to f_upper is the one from the grid's start to f_upper
+        # less the one to f_low (both exact in W, see `product_weights`); at f_low =
+        # f_lower the second is exactly zero.
+        u_low = jnp.maximum(jnp.log(net.f_low), grid.u_nodes[0])
+        omega = product_weights(grid, jnp.log(f_upper)) - product_weights(
+            grid, jnp.minimum(u_low, jnp.log(f_upper))
+        )
+        # Zero weight outside [f_low, f_upper]: the double where keeps sqrt's derivative
+        # there out of the gradient (inf * 0 would be NaN).
+        inside = omega > 0.0
+        root = jnp.where(inside, jnp.sqrt(jnp.where(inside, omega, 1.0)), 0.0)
+        return f, 2.0 * f ** (7.0 / 6.0) * root / det.noise_scale
+    lo = jnp.maximum(jnp.log(net.f_low), det.noise.log_f[0])
     width = jnp.maximum(jnp.minimum(jnp.log(f_upper), det.noise.log_f[-1]) - lo, 0.0)
     s, w = _simpson_unit(net.n_freq)
     f = jnp.exp(lo + width * s)

@@ -3,7 +3,7 @@ several starts, and find the sigma_v a target precision needs.
 
 Knobs are named ``KIND:DETECTOR`` (KIND one of gamma, lat, lon, noise; DETECTOR a
 detector's name in the network, e.g. ``gamma:CE-AUS``) or ``sigma_v``, ``sigma_iota``,
-``threshold``. Each knob x lives in a box [lo, hi] and is optimised as
+``threshold``, ``f_low``. Each knob x lives in a box [lo, hi] and is optimised as
 x = lo + (hi - lo) sigmoid(u) over unconstrained u with BFGS, the gradient from `jax.grad`
 of `jaxsiren.design.forecast`.
 """
@@ -39,6 +39,8 @@ class Knob:
     def get(self, d: Design):
         if self.path[0] == "detector":
             return getattr(d.network.detectors[self.path[1]], self.path[2])
+        if self.path[0] == "network":
+            return getattr(d.network, self.path[1])
         return getattr(d, self.path[1])
 
 
@@ -50,6 +52,13 @@ def parse_knobs(design: Design, spec: str, *, box_deg: float = 10.0) -> tuple[Kn
     names = [d.name for d in design.network.detectors]
     knobs = []
     for item in (s.strip() for s in spec.split(",") if s.strip()):
+        if item == "f_low":  # the inner products' lower limit [Hz], from the grid's start to 10 Hz
+            knobs.append(
+                Knob(
+                    item, ("network", "f_low"), design.network.f_lower, max(10.0, 2 * design.network.f_lower)
+                )
+            )
+            continue
         if item in GLOBAL:
             field = GLOBAL[item]
             lo, hi = {"sigma_v": (1e-3, 0.3), "sigma_iota": (0.01, 0.5), "snr_threshold": (4.0, 30.0)}[field]

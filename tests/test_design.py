@@ -56,7 +56,7 @@ def test_default_tau_stays_near_the_hard_cut(setup_c):
 def _leaves(design):
     """(label, getter) of every knob the user can differentiate."""
     out = [("sigma_v", lambda d: d.sigma_v), ("snr_threshold", lambda d: d.snr_threshold),
-           ("n_events", lambda d: d.n_events)]  # fmt: skip
+           ("n_events", lambda d: d.n_events), ("f_low", lambda d: d.network.f_low)]  # fmt: skip
     for k in range(design.network.n_det):
         for field in ("latitude", "longitude", "gamma", "zeta", "noise_scale"):
             out.append((f"{field}[{k}]", lambda d, k=k, f=field: getattr(d.network.detectors[k], f)))
@@ -67,6 +67,8 @@ def _leaves(design):
 def test_gradient_against_central_differences(name, cosmo):
     cfg = js.preset("A" if name == "ET+CE" else "C").replace(n_events=500)
     design = js.Design.from_config(cfg, **GRID)
+    # f_low at 2 Hz, inside the grid laid from 1 Hz (at the grid's start it is one-sided).
+    design = eqx.tree_at(lambda d: d.network.f_low, design, 2.0)
     sample = js.population_sample(cfg, jax.random.key(3), 128)
     fn = lambda d: js.forecast(d, sample).sigma_H0_over_H0  # noqa: E731
     grad = jax.grad(fn)(design)

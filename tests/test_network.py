@@ -3,6 +3,7 @@ import math
 import subprocess
 import sys
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -145,3 +146,28 @@ def test_named_networks(net_et, net_etce):
     # The three ET interferometers share one grid object (built once).
     assert net_et.grids[0] is net_et.grids[1] is net_et.grids[2]
     assert network_module.DEFAULT_N_FREQ == net_et.n_freq
+
+
+def test_f_low_is_a_differentiable_lower_limit(cosmo):
+    # The inner products start at f_low inside a grid laid from f_lower. Against a grid laid
+    # from f_low itself (exact to 1e-9 here against 4001 nodes) the error is 6e-5 at 201
+    # nodes and 3.6e-5 at 401: the panel holding f_low mixes quadratic and linear weights,
+    # first order in the node spacing, inside the 1e-4 SNR budget (benchmarks/README.md).
+    # Its derivative matches central differences.
+    ev = js.SourceParams(mc=1.2 * 1.5, eta=0.249, dl=js.luminosity_distance(cosmo, 0.5), theta=1.0, phi=2.0,
+                         psi=0.3, v=0.9, tc=500.0)  # fmt: skip
+    base = js.network("ET+CE")
+    moved = eqx.tree_at(lambda n: n.f_low, base, 5.0)
+    exact = js.network("ET+CE", f_lower=5.0)
+    rho = float(js.snr(ev, moved))
+    assert rho < float(js.snr(ev, base))
+    assert rho == pytest.approx(float(js.snr(ev, exact)), rel=1e-4)
+
+    def rho_of(f_low):
+        return js.snr(ev, eqx.tree_at(lambda n: n.f_low, base, f_low))
+
+    grad = float(jax.grad(rho_of)(5.0))
+    # h = 1e-4 Hz: inside one grid cell (the weights are smooth there), round-off
+    # eps rho / h ~ 1e-10 against a derivative ~1e-2.
+    fd = (float(rho_of(5.0 + 1e-4)) - float(rho_of(5.0 - 1e-4))) / 2e-4
+    assert grad < 0 and grad == pytest.approx(fd, rel=1e-5)
