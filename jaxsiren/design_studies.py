@@ -137,10 +137,17 @@ def render_studies(r: dict) -> str:
     lines.append("")
     for net, s in r["sigma_v_requirement"].items():
         root = s["root"]
-        lines.append(
-            f"* {net}: sigma(H0)/H0 = {pct(root['target'])} needs sigma_v = {root['sigma_v']:.4g} "
-            f"(optimistix bisection; slope there {root.get('dsigma_dsigma_v', float('nan')):.4g})."
-        )
+        lo, hi = root["reachable"]
+        if math.isfinite(root["sigma_v"]):
+            lines.append(
+                f"* {net}: sigma(H0)/H0 = {pct(root['target'])} needs sigma_v = {root['sigma_v']:.4g} "
+                f"(optimistix bisection; d sigma/d sigma_v there {root['dsigma_dsigma_v']:.4g})."
+            )
+        else:
+            lines.append(
+                f"* {net}: sigma(H0)/H0 = {pct(root['target'])} is out of reach: sigma_v from 1e-4 to 0.5 "
+                f"gives {pct(lo)} to {pct(hi)} with this catalog size."
+            )
     o = r["ce_aus_orientation"]
     best, g_only = o["optimum"]["best"], o["gamma_only"]["best"]
     lines += [
