@@ -98,7 +98,8 @@ def map_chunks(program, batch, shared, chunk_size: int):
     Concrete inputs: one compiled executable per (program, shared structure, chunk
     length), called chunk by chunk from Python (dispatch is asynchronous, so chunks
     pipeline); the result is gathered into host (numpy) arrays. Traced inputs: the chunks
-    run under `lax.map` inside the caller's trace and the result is traced.
+    run under `lax.map` inside the caller's trace (each chunk `jax.checkpoint`-ed) and the
+    result is traced.
     """
     leaves = jax.tree.leaves(batch)
     n = int(leaves[0].shape[0])
@@ -122,7 +123,9 @@ def map_chunks(program, batch, shared, chunk_size: int):
         lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]) if pad else jnp.asarray(x), batch
     )
     stacked = jax.tree.map(lambda x: x.reshape(n_chunks, chunk, *x.shape[1:]), padded)
-    out = jax.lax.map(lambda c: program(c, shared), stacked)
+    # Rematerialised: under grad only a chunk's inputs are kept, not its intermediates
+    # (thousands of complex strain values per event), so memory stays bounded.
+    out = jax.lax.map(jax.checkpoint(lambda c: program(c, shared)), stacked)
     return jax.tree.map(lambda x: x.reshape(n_chunks * chunk, *x.shape[2:])[:n], out)
 
 

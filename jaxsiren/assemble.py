@@ -28,12 +28,18 @@ def population_of(cfg: Configuration) -> Population:
 
 def priors_of(cfg: Configuration) -> tuple[Prior, Prior]:
     """(analysis prior, distribution the true v is drawn from) of a configuration."""
-    if cfg.prior == "jet":
-        jet = JetPrior(cfg.jet_width)
+    return priors_from(cfg.prior, cfg.sigma_v, cfg.jet_width)
+
+
+def priors_from(kind: str, sigma_v, sigma_iota) -> tuple[Prior, Prior]:
+    """(analysis prior, drawn prior) of a prior kind ("face_on", "measured_v", "jet");
+    the widths may be traced (the design's knobs)."""
+    if kind == "jet":
+        jet = JetPrior(sigma_iota)
         return jet, jet
-    face_on = FaceOnPrior(cfg.sigma_v)
-    if cfg.prior == "measured_v":
-        return MeasuredVPrior(cfg.sigma_v), face_on
+    face_on = FaceOnPrior(sigma_v)
+    if kind == "measured_v":
+        return MeasuredVPrior(sigma_v), face_on
     return face_on, face_on
 
 

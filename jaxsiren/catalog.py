@@ -14,7 +14,6 @@ import io
 import json
 from pathlib import Path
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -120,11 +119,6 @@ class Catalog:
         return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata)
 
 
-@eqx.filter_jit
-def _draw(key, index, table, pop, inclination, cosmo):
-    return draw_sources(key, index, table, pop, inclination, cosmo)
-
-
 def simulate_catalog(
     key,
     *,
@@ -166,7 +160,7 @@ def simulate_catalog(
         if drawn >= max_draws:
             raise RuntimeError(f"only {n_kept} of {n_events} events detected in {drawn} draws (max_draws)")
         idx = jnp.arange(drawn, drawn + batch_size)
-        src = _draw(key_src, idx, table, population, inclination, cosmo)
+        src = draw_sources(key_src, idx, table, population, inclination, cosmo)
         rho = np.asarray(snr(src.params, network))
         hit = np.nonzero(rho > snr_threshold)[0]
         kept.append((np.asarray(idx)[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))

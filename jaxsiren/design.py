@@ -44,13 +44,13 @@ from jaxtyping import Array
 
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced
-from jaxsiren.assemble import cosmology_of, network_of, population_of
+from jaxsiren.assemble import cosmology_of, network_of, population_of, priors_from
 from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
-from jaxsiren.fisher import event_fisher
+from jaxsiren.fisher import fisher_matrix
 from jaxsiren.network import Network
 from jaxsiren.population import draw_sources, redshift_table
-from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, distance_error, lensing_error
+from jaxsiren.priors import FaceOnPrior, distance_error, lensing_error
 from jaxsiren.waveform import SourceParams
 
 DEFAULT_TAU = 1.0
@@ -127,46 +127,24 @@ def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSamp
     cosmo, pop = cosmology_of(cfg), population_of(cfg)
     key_src = jax.random.fold_in(key, 0)
     index = jnp.arange(n_sources)
-    src = _draw(key_src, index, redshift_table(cosmo, pop), pop, FaceOnPrior(1.0), cosmo)
-    xi = _deviates(key_src, index)
+    src = draw_sources(key_src, index, redshift_table(cosmo, pop), pop, FaceOnPrior(1.0), cosmo)
     jac = jax.jacfwd(lambda p: luminosity_distance(FlatLambdaCDM(H0=p[0], Om=p[1]), src.z))(
         jnp.array([cosmo.H0, cosmo.Om], dtype=float)
     )
     return PopulationSample(
         params=src.params,
         z=src.z,
-        xi=xi,
+        xi=src.xi,
         sigma_lens=lensing_error(src.z, src.params.dl),
         dl_jacobian=jac,
         cosmo=cosmo,
     )
 
 
-@eqx.filter_jit
-def _draw(key, index, table, pop, inclination, cosmo):
-    return draw_sources(key, index, table, pop, inclination, cosmo)
-
-
-@jax.jit
-def _deviates(key, index):
-    # The key `draw_sources` gives the inclination prior of source i (its 7th split).
-    return jax.vmap(lambda i: jax.random.normal(jax.random.split(jax.random.fold_in(key, i), 9)[6]))(index)
-
-
 def inclination_of(design: Design, xi):
-    """v of each source from its deviate: 1 - sigma_v |xi| (face-on population, clipped to
-    [0, 1]) or cos(sigma_iota |xi|) (jet, |iota| folded onto [0, pi/2])."""
-    if design.prior == "jet":
-        return jnp.abs(jnp.cos(design.sigma_iota * jnp.abs(xi)))
-    return jnp.clip(1.0 - design.sigma_v * jnp.abs(xi), 0.0, 1.0)
-
-
-def analysis_prior(design: Design):
-    if design.prior == "jet":
-        return JetPrior(design.sigma_iota)
-    if design.prior == "measured_v":
-        return MeasuredVPrior(design.sigma_v)
-    return FaceOnPrior(design.sigma_v)
+    """v of each source from its deviate under the design's drawn prior (`Prior.v_from_deviate`):
+    1 - sigma_v |xi| clipped to [0, 1] (face-on population) or |cos(sigma_iota xi)| (jet)."""
+    return priors_from(design.prior, design.sigma_v, design.sigma_iota)[1].v_from_deviate(xi)
 
 
 class Forecast(eqx.Module):
@@ -204,30 +182,19 @@ def _freeze_tables(net: Network) -> Network:
     return eqx.tree_at(lambda n: tuple(d.noise for d in n.detectors), net, noises)
 
 
-def _chunk_fisher(ev, net):
-    return jax.vmap(lambda e: event_fisher(e, net, ("dl", "v"), True))(ev)
-
-
 def forecast_terms(design: Design, sample: PopulationSample, tau=DEFAULT_TAU, chunk_size=DEFAULT_CHUNK):
     """Per-source SNR, selection weight, errors and Fisher blocks (traceable; see `forecast`)."""
     net = _freeze_tables(design.network)
     v = inclination_of(design, sample.xi)
     ev = eqx.tree_at(lambda p: p.v, sample.params, v)
-    n = v.shape[0]
-    chunk = min(int(chunk_size), n)
-    n_chunks = -(-n // chunk)
-    pad = n_chunks * chunk - n
-    padded = jax.tree.map(
-        lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad)]).reshape(n_chunks, chunk), ev
-    )
-    fim = jax.lax.map(jax.checkpoint(lambda c: _chunk_fisher(c, net)), padded).reshape(
-        n_chunks * chunk, 2, 2
-    )[:n]
+    # Traced here: fisher_matrix runs its chunk program under lax.map, rematerialised.
+    fim = fisher_matrix(ev, net, ("dl", "v"), chunk_size=chunk_size)
     # rho^2 = (h|h) = d_L^2 Gamma_dd exactly (d h/d d_L = -h/d_L); guarded for a zero block.
     g_dd = jnp.maximum(fim[:, 0, 0], 1e-300)
     snr = ev.dl * jnp.sqrt(g_dd)
     weight = ndtr((snr - design.snr_threshold) / tau)
-    err = distance_error(fim, ev.dl, v, analysis_prior(design), chunk_size=chunk)
+    analysis = priors_from(design.prior, design.sigma_v, design.sigma_iota)[0]
+    err = distance_error(fim, ev.dl, v, analysis, chunk_size=chunk_size)
     sigma_tot = jnp.sqrt(err.sigma**2 + sample.sigma_lens**2)
     return EventTerms(snr=snr, weight=weight, sigma_inst=err.sigma, sigma_tot=sigma_tot, fisher_dl_v=fim)
 

@@ -196,8 +196,12 @@ class Sources(eqx.Module):
 
     params: SourceParams
     z: Array
+    xi: Array
+    """Standard-normal deviate behind each source's v (`Prior.v_from_deviate`), kept so a
+    forecast can redraw v for another prior width from the same sources."""
 
 
+@eqx.filter_jit
 def draw_sources(
     key: Array, index: Array, table: RedshiftTable, pop: Population, inclination: Prior, cosmo: Cosmology
 ) -> Sources:
@@ -228,7 +232,7 @@ def draw_sources(
             tc=jax.random.uniform(k[7], maxval=SIDEREAL_DAY_S),
             phic=jax.random.uniform(k[8], maxval=2 * jnp.pi),
         )
-        return Sources(params=params, z=z)
+        return Sources(params=params, z=z, xi=jax.random.normal(k[6]))
 
     # Fixed-size chunks: XLA may round the last bit differently for different vector
     # lengths, so a batch that is a multiple of SOURCE_CHUNK is evaluated chunk by chunk

@@ -51,7 +51,12 @@ class Prior(eqx.Module):
 
     def sample(self, key):
         """One draw of the true v of a source whose counterpart this prior describes."""
-        raise NotImplementedError
+        return self.v_from_deviate(jax.random.normal(key))
+
+    def v_from_deviate(self, xi):
+        """The true v of a source from a standard-normal deviate `xi` (the reparameterised
+        draw: `sample` is this at ``xi ~ N(0, 1)``); only priors drawn that way have it."""
+        raise NotImplementedError(f"{type(self).__name__} is not drawn from a normal deviate")
 
 
 class _GaussianV(Prior):
@@ -74,10 +79,12 @@ class _GaussianV(Prior):
         m = self.mean(v_true)
         return m - _WINDOW_SIGMAS * self.sigma_v, m + _WINDOW_SIGMAS * self.sigma_v
 
-    def sample(self, key):
+    def v_from_deviate(self, xi):
         # Sources beamed around face-on: v = 1 - |N(0, sigma_v)| (paper Sec. 2.4 with Eq.
         # vprior; face-off folded onto face-on), kept in the physical range v >= 0.
-        return jnp.clip(1.0 - jnp.abs(self.sigma_v * jax.random.normal(key)), 0.0, 1.0)
+        # |sigma_v xi| (not sigma_v |xi|): the same value, and XLA cannot fuse it into an
+        # FMA with the subtraction, so catalogs keep their last bits.
+        return jnp.clip(1.0 - jnp.abs(self.sigma_v * xi), 0.0, 1.0)
 
 
 class FaceOnPrior(_GaussianV):
@@ -114,10 +121,9 @@ class JetPrior(Prior):
     def support_v(self, v_true):
         return jnp.cos(jnp.minimum(_WINDOW_SIGMAS * self.sigma_iota, jnp.pi)), 1.0
 
-    def sample(self, key):
+    def v_from_deviate(self, xi):
         # iota = |N(0, sigma_iota)| folded onto [0, pi/2] (face-off equivalent to face-on).
-        iota = jnp.abs(self.sigma_iota * jax.random.normal(key))
-        return jnp.abs(jnp.cos(iota))
+        return jnp.abs(jnp.cos(jnp.abs(self.sigma_iota * xi)))
 
 
 class FlatPrior(Prior):
