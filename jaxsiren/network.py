@@ -163,10 +163,13 @@ def detector_grid(net: Network, k: int, f_upper):
         f = jnp.exp(jnp.asarray(grid.u_nodes))
         # The integral from f_low to f_upper is the one from the grid's start to f_upper
         # less the one to f_low (both exact in W, see `product_weights`); at f_low =
-        # f_lower the second is exactly zero.
+        # f_lower the second is exactly zero, and it is zero where f_upper <= f_low. The
+        # weights to f_low depend on the network alone, so under vmap they are computed
+        # once per batch, not once per event.
         u_low = jnp.maximum(jnp.log(net.f_low), grid.u_nodes[0])
-        omega = product_weights(grid, jnp.log(f_upper)) - product_weights(
-            grid, jnp.minimum(u_low, jnp.log(f_upper))
+        u_up = jnp.log(f_upper)
+        omega = jnp.where(
+            u_up > u_low, product_weights(grid, u_up) - product_weights(grid, u_low), 0.0
         )
         # Zero weight outside [f_low, f_upper]: the double where keeps sqrt's derivative
         # there out of the gradient (inf * 0 would be NaN).
