@@ -41,8 +41,16 @@ if args.steady:
     for label, n, run in cases:
         batch = jax.tree.map(lambda x, n=n: np.asarray(x)[:n], ev)
         _, run_s, _ = timed(run, batch, repeat=3)
-        emit({"bench": "steady", "network": "ET+CE", "quantity": label, "n_events": n,
-              "run_s": run_s, "events_per_s": round(n / run_s)})
+        emit(
+            {
+                "bench": "steady",
+                "network": "ET+CE",
+                "quantity": label,
+                "n_events": n,
+                "run_s": run_s,
+                "events_per_s": round(n / run_s),
+            }
+        )
 
 sizes = () if args.memory or args.steady else (1, 100) if args.small else (1, 100, 10_000)
 for name in ("ET", "ET+CE") if sizes else ():

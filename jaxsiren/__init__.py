@@ -5,7 +5,7 @@ inversions, catalogs) raise with the one line to add:
 ``jax.config.update("jax_enable_x64", True)``.
 """
 
-from jaxsiren import assemble, constants
+from jaxsiren import assemble, constants, counterpart
 from jaxsiren import network as network_module
 from jaxsiren.catalog import Catalog, read_catalog, simulate_catalog, write_catalog
 from jaxsiren.config import Configuration, load_configuration, preset
@@ -43,12 +43,14 @@ from jaxsiren.priors import (
     JetPrior,
     MeasuredVPrior,
     Prior,
+    TabulatedPrior,
     distance_error,
     lensing_error,
     sigma_dl_0,
     total_error,
 )
 from jaxsiren.psd import NoiseCurve, load_noise_curve, noise_curve
+from jaxsiren.rates import JointRates, joint_rates
 from jaxsiren.waveform import (
     PARAMETER_NAMES,
     SOURCE_FIELDS,
@@ -62,6 +64,10 @@ from jaxsiren.waveform import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "JointRates",
+    "TabulatedPrior",
+    "counterpart",
+    "joint_rates",
     "MarginalFisher",
     "marginal_fisher",
     "Design",

@@ -10,6 +10,7 @@ import math
 
 from jaxsiren.config import Configuration, NetworkSpec
 from jaxsiren.cosmology import FlatLambdaCDM
+from jaxsiren.counterpart import Instrument, Jet, instrument, jet
 from jaxsiren.detectors import SITES, Site, site_detectors
 from jaxsiren.network import Network, network
 from jaxsiren.population import SFR_MODELS, FiducialSFR, Population
@@ -33,7 +34,12 @@ def priors_of(cfg: Configuration) -> tuple[Prior, Prior]:
 
 def priors_from(kind: str, sigma_v, sigma_iota) -> tuple[Prior, Prior]:
     """(analysis prior, drawn prior) of a prior kind ("face_on", "measured_v", "jet");
-    the widths may be traced (the design's knobs)."""
+    the widths may be traced (the design's knobs). "implied" is computed from a jet model
+    and an instrument by `jaxsiren.rates.joint_rates` (see `jaxsiren.pipeline.simulate`)."""
+    if kind == "implied":
+        raise ValueError(
+            'prior "implied" is computed from the jet and instrument: use jaxsiren.joint_rates(...).prior'
+        )
     if kind == "jet":
         jet = JetPrior(sigma_iota)
         return jet, jet
@@ -41,6 +47,13 @@ def priors_from(kind: str, sigma_v, sigma_iota) -> tuple[Prior, Prior]:
     if kind == "measured_v":
         return MeasuredVPrior(sigma_v), face_on
     return face_on, face_on
+
+
+def counterpart_of(cfg: Configuration) -> tuple[Jet, Instrument] | None:
+    """(jet, instrument) of a configuration with a GRB counterpart model, else None."""
+    if cfg.jet is None:
+        return None
+    return jet(cfg.jet), instrument(cfg.instrument)
 
 
 def network_of(cfg: Configuration, **grid) -> Network:

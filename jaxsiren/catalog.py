@@ -14,6 +14,7 @@ import io
 import json
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -21,7 +22,8 @@ import numpy as np
 from jaxsiren._checks import require_x64
 from jaxsiren._io import atomic_write
 from jaxsiren.cosmology import Cosmology
-from jaxsiren.fisher import fisher_matrix
+from jaxsiren.counterpart import Instrument, Jet, detection_probability
+from jaxsiren.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
 from jaxsiren.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.population import SOURCE_CHUNK, Population, draw_sources, redshift_table
 from jaxsiren.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
@@ -119,6 +121,14 @@ class Catalog:
         return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata)
 
 
+@eqx.filter_jit
+def _grb_detected(key, idx, src, jet: Jet, inst: Instrument):
+    """Bernoulli draws (one key per source index) of each source's GRB detection."""
+    p = detection_probability(jet, inst, src.z, src.params.dl, src.params.v)
+    u = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(idx)
+    return u < p
+
+
 def simulate_catalog(
     key,
     *,
@@ -134,6 +144,8 @@ def simulate_catalog(
     max_draws: int = 10_000_000,
     metadata: dict | None = None,
     progress=None,
+    counterpart: tuple[Jet, Instrument] | None = None,
+    nuisance_prior: dict[str, float] | None = None,
 ) -> Catalog:
     """Draw sources until exactly `n_events` pass `snr_threshold`; errors and mock data for each.
 
@@ -141,6 +153,14 @@ def simulate_catalog(
     distribution the true v is drawn from (default: `prior`). The catalog depends on the
     key only: any `batch_size` (a multiple of 256) gives it bit for bit. `progress`, if given, is called with
     (n_detected, n_drawn) after every batch.
+
+    `counterpart` = (jet, instrument): a source is kept only if its GRB is also detected,
+    a Bernoulli draw with `detection_probability` (in view included) per source; draw
+    the true v isotropically (`inclination=FlatPrior()`) and analyse with the prior the
+    jet implies (`jaxsiren.rates.implied_prior`). `nuisance_prior`: None is the paper's
+    Fisher ((d_L, v), every other parameter known); a dict marginalises the full 9x9
+    Fisher onto (d_L, v) with those Gaussian prior widths (`marginal_fisher`; 0 = known,
+    absent or inf = free). The metadata records both.
     """
     require_x64("jaxsiren.simulate_catalog")
     if n_events < 1:
@@ -153,6 +173,7 @@ def simulate_catalog(
         raise ValueError(f"snr_threshold must be > 0, got {snr_threshold}")
     inclination = prior if inclination is None else inclination
     key_src, key_obs = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
+    key_grb = jax.random.fold_in(key, 2)
     table = redshift_table(cosmo, population)
     kept, drawn = [], 0
     n_kept = 0
@@ -161,8 +182,19 @@ def simulate_catalog(
             raise RuntimeError(f"only {n_kept} of {n_events} events detected in {drawn} draws (max_draws)")
         idx = jnp.arange(drawn, drawn + batch_size)
         src = draw_sources(key_src, idx, table, population, inclination, cosmo)
-        rho = np.asarray(snr(src.params, network))
-        hit = np.nonzero(rho > snr_threshold)[0]
+        if counterpart is None:
+            rho = np.asarray(snr(src.params, network))
+            hit = np.nonzero(rho > snr_threshold)[0]
+        else:
+            # The GRB first: it is cheap and rare (~1e-4 of all mergers), so only sources
+            # with a detected GRB pay for an SNR.
+            grb = np.nonzero(np.asarray(_grb_detected(key_grb, idx, src, *counterpart)))[0]
+            rho = np.zeros(batch_size)
+            if grb.size:
+                rho[grb] = np.asarray(
+                    snr(jax.tree.map(lambda x, g=grb: np.asarray(x)[g], src.params), network)
+                )
+            hit = grb[rho[grb] > snr_threshold]
         kept.append((np.asarray(idx)[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))
         n_kept += hit.size
         drawn += batch_size
@@ -173,7 +205,11 @@ def simulate_catalog(
     rho = np.concatenate([k[2] for k in kept])[:n_events]
     n_drawn = int(index[-1]) + 1
     params = jax.tree.map(jnp.asarray, src.params)
-    fim = fisher_matrix(params, network)
+    if nuisance_prior is None:
+        fim = fisher_matrix(params, network)
+    else:
+        full = fisher_matrix(params, network, ALL_PARAMETERS)
+        fim = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance_prior).fim
     err = distance_error(fim, params.dl, params.v, prior, method)
     s_lens = lensing_error(src.z, params.dl)
     s_tot = total_error(err.sigma, s_lens)
@@ -197,7 +233,13 @@ def simulate_catalog(
         sigma_tot=np.asarray(s_tot),
         d_obs=np.asarray(params.dl + s_tot * noise),
         n_drawn=n_drawn,
-        metadata={"format": FORMAT, **(metadata or {})},
+        metadata={
+            "format": FORMAT,
+            "fisher": "paper" if nuisance_prior is None else "marginalised",
+            "nuisance_prior": None if nuisance_prior is None else dict(nuisance_prior),
+            "counterpart": None if counterpart is None else [counterpart[0].profile, counterpart[1].name],
+            **(metadata or {}),
+        },
     )
 
 

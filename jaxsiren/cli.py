@@ -7,6 +7,7 @@
     jaxsiren plot CATALOG [--out DIR]
     jaxsiren design CONFIG.toml|<preset> [--free gamma:CE-AUS,lat:CE-AUS,...] [--sigma-v-for 0.005]
     jaxsiren design --preset [--fast] [--out DIR]     (the four worked design studies)
+    jaxsiren rates --network ET+CE --instrument THESEUS-XGIS [--jet NAME] [--json]
 
 Bad input ends with a one-line error and exit status 2 (``--debug`` shows the traceback).
 """
@@ -339,13 +340,51 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--scan-points", type=int, default=9)
     d.add_argument("--seed", type=int)
     d.add_argument("--out", default="jaxsiren-design")
-    for sp in (r, s, f, g, pl, d):
+    ra = sub.add_parser("rates", help="joint GW + short-GRB detections per year and years to 1% on H0")
+    ra.add_argument("--network", default="ET+CE", help="a named network (ET, ET+CE, ...)")
+    ra.add_argument(
+        "--instrument", default="Fermi-GBM", help="Fermi-GBM, Swift-BAT, SVOM-ECLAIRs, THESEUS-XGIS"
+    )
+    ra.add_argument(
+        "--jet", default="power-law-salafia2023", help="power-law-salafia2023 or gaussian-gw170817"
+    )
+    ra.add_argument("--snr-threshold", type=float, help="network SNR threshold (default: the network's)")
+    ra.add_argument("--local-rate", type=float, default=300.0, help="local BNS rate [Gpc^-3 yr^-1]")
+    ra.add_argument("--n-sources", type=int, default=16384)
+    ra.add_argument("--seed", type=int, default=0)
+    ra.add_argument("--json", action="store_true", help="print the results as JSON")
+    for sp in (r, s, f, g, pl, d, ra):
         sp.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS)
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS)
     return p
 
 
+def cmd_rates(args, say):
+    from jaxsiren import pipeline
+    from jaxsiren.config import Configuration
+
+    cfg = Configuration(
+        "rates", network=args.network, snr_threshold=args.snr_threshold, jet=args.jet,
+        instrument=args.instrument, prior="implied", local_rate=args.local_rate, seed=args.seed,
+    )  # fmt: skip
+    if args.n_sources < 100:
+        raise ValueError(f"--n-sources must be >= 100, got {args.n_sources}")
+    res = pipeline.joint_rates_of(cfg, args.n_sources).to_dict()
+    if args.json:
+        print(json.dumps(res, indent=1))
+        return
+    r0 = res["local_rate_Gpc3_yr"]
+    say(f"{res['network']} + {res['instrument']}, jet {res['jet']}, R0 = {r0:g} Gpc^-3/yr")
+    say(f"  BNS mergers {res['bns_rate_per_yr']:.4g}/yr, GW-detected {res['gw_rate_per_yr']:.4g}/yr, "
+        f"GRB in view {res['grb_rate_per_yr']:.4g}/yr")  # fmt: skip
+    say(f"  joint GW+GRB {res['joint_rate_per_yr']:.4g}/yr; z quantiles {res['z_quantiles']}; "
+        f"iota quantiles [deg] {res['iota_quantiles_deg']}")  # fmt: skip
+    say(f"  sigma(H0)/H0 = 1%: {res['events_to_1pct_H0']:.3g} joint events, "
+        f"{res['years_to_1pct_H0']:.3g} yr; 0.5%: {res['years_to_0.5pct_H0']:.3g} yr")  # fmt: skip
+
+
 COMMANDS = {
+    "rates": cmd_rates,
     "reproduce": cmd_reproduce,
     "simulate": cmd_simulate,
     "fit": cmd_fit,

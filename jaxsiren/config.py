@@ -19,7 +19,16 @@ SITES = ("ET", "CE-USA", "CE-AUS", "ET-Sardinia", "ET-Meuse-Rhine", "ET-Lusatia"
 CURVES = ("ET-D", "CE2-40-CBO", "ET-10-XYL", "ET-15-XYL", "CE-40", "CE-20", "A+", "A#", "V+", "K+",
           "Voyager-CBO")  # fmt: skip
 SHAPES = ("L", "triangle")
-PRIORS = ("face_on", "measured_v", "jet")
+# jaxsiren.counterpart.JETS and INSTRUMENTS (kept equal by tests/test_config.py).
+JETS = ("gaussian-gw170817", "power-law-salafia2023")
+INSTRUMENTS = ("Fermi-GBM", "Swift-BAT", "SVOM-ECLAIRs", "THESEUS-XGIS")
+PRIORS = ("face_on", "measured_v", "jet", "implied")
+FISHERS = ("paper", "marginalised")
+# Parameters of the full Fisher (jaxsiren.PARAMETER_NAMES) that may carry a nuisance prior.
+NUISANCE = ("mc", "eta", "theta", "phi", "psi", "tc", "phic")
+SKY_KNOWN = {"theta": 0.0, "phi": 0.0}
+"""The default nuisance priors of fisher = "marginalised": the sky known from the
+counterpart, psi, phi_c, t_c, M_c and eta free."""
 SFRS = ("fiducial", "kistler", "hopkins")
 METHODS = ("posterior", "gaussian")
 # Paper Sec. 2.4: 8 for ET alone, 12 for ET+CE; ET-like networks 8, with CE (or 2G) 12.
@@ -134,7 +143,8 @@ class Configuration:
     sigma_v: float = 0.05
     """Width of the Gaussian prior on v = cos(iota) (face_on, measured_v)."""
     prior: str = "face_on"
-    """"face_on" (paper Eq. vprior), "measured_v" (Sec. 5.1) or "jet" (Sec. 5.3)."""
+    """"face_on" (paper Eq. vprior), "measured_v" (Sec. 5.1), "jet" (Sec. 5.3) or "implied"
+    (the inclination prior the configuration's `jet` and `instrument` imply)."""
     sigma_iota: float | None = None
     """Width of the jet profile [rad] (prior "jet"; default arccos(1 - sigma_v))."""
     sfr: str = "fiducial"
@@ -154,6 +164,19 @@ class Configuration:
     mass_std: float = 0.09
     z_max: float = 10.0
     seed: int = 0
+    fisher: str = "paper"
+    """"paper": the (d_L, v) block with every other parameter known; "marginalised": the
+    full Fisher marginalised onto (d_L, v) with `nuisance_prior`."""
+    nuisance_prior: dict | None = None
+    """Gaussian prior widths of nuisance parameters in their units (0: known; absent:
+    free), e.g. {theta = 0, phi = 0, tc = 0.01}; default for "marginalised": sky known."""
+    jet: str | None = None
+    """A structured-jet model (`JETS`): with `instrument`, events need a detected GRB
+    too, are drawn isotropically and analysed with the prior the jet implies."""
+    instrument: str | None = None
+    """A gamma-ray instrument (`INSTRUMENTS`)."""
+    local_rate: float = 300.0
+    """Local BNS merger rate [Gpc^-3 yr^-1] (rates only; Nitz & Dal Canton 2021 fiducial)."""
 
     def __post_init__(self):
         def bad(field, allowed):
@@ -196,10 +219,45 @@ class Configuration:
             raise bad("seed", "a non-negative integer")
         if not isinstance(self.pop3, bool):
             raise bad("pop3", "true or false")
+        if self.fisher not in FISHERS:
+            raise bad("fisher", f"one of {FISHERS}")
+        if self.nuisance_prior is not None:
+            if self.fisher != "marginalised":
+                raise ValueError('nuisance_prior needs fisher = "marginalised"')
+            if not isinstance(self.nuisance_prior, dict):
+                raise bad("nuisance_prior", "a table of parameter = width")
+            for k, w in self.nuisance_prior.items():
+                if k not in NUISANCE:
+                    raise ValueError(f"nuisance_prior.{k}: not a nuisance parameter; they are {NUISANCE}")
+                if not isinstance(w, int | float) or isinstance(w, bool) or not w >= 0:
+                    raise ValueError(
+                        f"nuisance_prior.{k} must be a width >= 0 (0: known; inf: free), got {w!r}"
+                    )
+        if (self.jet is None) != (self.instrument is None):
+            raise ValueError("jet and instrument go together: give both or neither")
+        if self.prior == "implied" and self.jet is None:
+            raise ValueError('prior "implied" needs a jet and an instrument')
+        if self.jet is not None and self.jet not in JETS:
+            raise bad("jet", f"one of {JETS}")
+        if self.instrument is not None and self.instrument not in INSTRUMENTS:
+            raise bad("instrument", f"one of {INSTRUMENTS}")
+        if (
+            not isinstance(self.local_rate, int | float)
+            or isinstance(self.local_rate, bool)
+            or not (0 < self.local_rate <= 1e5)
+        ):
+            raise bad("local_rate", "a number in (0, 100000] [Gpc^-3 yr^-1]")
 
     @property
     def threshold(self) -> float:
         return self.snr_threshold if self.snr_threshold is not None else DEFAULT_THRESHOLDS[self.network_name]
+
+    @property
+    def nuisance_widths(self) -> dict | None:
+        """The nuisance priors of the catalog's Fisher (None: the paper's (d_L, v) block)."""
+        if self.fisher == "paper":
+            return None
+        return dict(SKY_KNOWN if self.nuisance_prior is None else self.nuisance_prior)
 
     @property
     def jet_width(self) -> float:
@@ -230,6 +288,10 @@ class Configuration:
     def to_toml(self) -> str:
         lines, tables = [], []
         for k, v in self.to_dict().items():
+            if isinstance(v, dict) and k == "nuisance_prior":
+                tables.append("\n[nuisance_prior]")
+                tables += [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
+                continue
             if isinstance(v, dict):  # the [network] table goes last
                 tables.append("\n[network]")
                 tables += [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items() if kk != "detector"]
@@ -244,6 +306,8 @@ class Configuration:
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     return repr(v)
@@ -276,10 +340,23 @@ for _k in ("B", "D"):
     PRESETS[f"{_k}-jet"] = _PAPER[_k].replace(name=f"{_k}-jet", prior="jet")
 for _s in ("kistler", "hopkins"):
     PRESETS[f"B-{_s}"] = _PAPER["B"].replace(name=f"B-{_s}", sfr=_s)
+for _k in _PAPER:
+    PRESETS[f"{_k}-marginalised"] = _PAPER[_k].replace(name=f"{_k}-marginalised", fisher="marginalised")
+# Counterparts as physics (issue 11): the GRB must be detected; the v prior is the jet's.
+for _k, _j, _i in (
+    ("B", "power-law-salafia2023", "Fermi-GBM"),
+    ("B", "gaussian-gw170817", "Fermi-GBM"),
+    ("B", "power-law-salafia2023", "THESEUS-XGIS"),
+    ("D", "power-law-salafia2023", "Fermi-GBM"),
+):
+    _tag = {"Fermi-GBM": "gbm", "THESEUS-XGIS": "theseus"}[_i]
+    _name = f"{_k}-jet-{_tag}" if _j.startswith("power") else f"{_k}-gaussian-jet-{_tag}"
+    PRESETS[_name] = _PAPER[_k].replace(name=_name, jet=_j, instrument=_i, prior="implied")
 
 
 def preset(name: str) -> Configuration:
-    """A named configuration: A, B, C, D, X-measured, B-jet, D-jet, B-kistler, B-hopkins."""
+    """A named configuration: A, B, C, D, X-measured, B-jet, D-jet, B-kistler, B-hopkins,
+    X-marginalised, B-jet-gbm, B-gaussian-jet-gbm, B-jet-theseus, D-jet-gbm."""
     if name not in PRESETS:
         raise ValueError(f"unknown configuration {name!r}; presets are {sorted(PRESETS)}")
     return PRESETS[name]

@@ -168,9 +168,7 @@ def detector_grid(net: Network, k: int, f_upper):
         # once per batch, not once per event.
         u_low = jnp.maximum(jnp.log(net.f_low), grid.u_nodes[0])
         u_up = jnp.log(f_upper)
-        omega = jnp.where(
-            u_up > u_low, product_weights(grid, u_up) - product_weights(grid, u_low), 0.0
-        )
+        omega = jnp.where(u_up > u_low, product_weights(grid, u_up) - product_weights(grid, u_low), 0.0)
         # Zero weight outside [f_low, f_upper]: the double where keeps sqrt's derivative
         # there out of the gradient (inf * 0 would be NaN).
         inside = omega > 0.0

@@ -11,12 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from jaxsiren.assemble import cosmology_of, network_of, population_of, priors_of
+from jaxsiren.assemble import cosmology_of, counterpart_of, network_of, population_of, priors_of
 from jaxsiren.catalog import Catalog, simulate_catalog
 from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
 from jaxsiren.detectors import et_triangle
-from jaxsiren.fisher import fisher_matrix
+from jaxsiren.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
 from jaxsiren.gp import (
     departure_redshift,
     depth_of_precision,
@@ -35,7 +35,8 @@ from jaxsiren.inference import (
 )
 from jaxsiren.network import network
 from jaxsiren.population import redshift_table
-from jaxsiren.priors import FaceOnPrior, distance_error, lensing_error
+from jaxsiren.priors import FaceOnPrior, FlatPrior, distance_error, lensing_error
+from jaxsiren.rates import JointRates, joint_rates
 from jaxsiren.waveform import SourceParams
 
 # GW170817-like masses of the paper's Fig. sigma_vs_v: source-frame chirp mass 1.188 Msun,
@@ -111,9 +112,42 @@ PAPER = {
 }
 
 
+IMPLIED_PRIOR_SOURCES = 16_384
+"""Sources behind a configuration's jet-implied inclination prior and its joint rates."""
+
+
+def joint_rates_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES) -> JointRates:
+    """Joint GW + GRB rates of a configuration with `jet` and `instrument` (seeded by ``cfg.seed``)."""
+    pair = counterpart_of(cfg)
+    if pair is None:
+        raise ValueError(f"configuration {cfg.name!r} has no jet and instrument")
+    return joint_rates(
+        jax.random.fold_in(jax.random.key(cfg.seed), 7),
+        network=network_of(cfg),
+        snr_threshold=cfg.threshold,
+        jet=pair[0],
+        instrument=pair[1],
+        cosmo=cosmology_of(cfg),
+        population=population_of(cfg),
+        local_rate=cfg.local_rate,
+        n_sources=n_sources,
+        jet_name=cfg.jet,
+    )
+
+
 def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Catalog:
-    """The catalog of a configuration (seeded by ``cfg.seed``)."""
-    analysis, drawn = priors_of(cfg)
+    """The catalog of a configuration (seeded by ``cfg.seed``).
+
+    With a jet and an instrument, sources are drawn isotropically and kept if GW and GRB
+    are both detected; prior "implied" analyses them with the inclination prior the jet
+    implies for such events (`joint_rates_of`), any other prior with that prior.
+    """
+    pair = counterpart_of(cfg)
+    if pair is None:
+        analysis, drawn = priors_of(cfg)
+    else:
+        analysis = joint_rates_of(cfg).prior if cfg.prior == "implied" else priors_of(cfg)[0]
+        drawn = FlatPrior()
     return simulate_catalog(
         jax.random.key(cfg.seed),
         network=network_of(cfg),
@@ -127,6 +161,8 @@ def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Ca
         batch_size=batch_size,
         metadata={"configuration": cfg.to_dict(), "seed": cfg.seed, "jaxsiren": version("jaxsiren")},
         progress=progress,
+        counterpart=pair,
+        nuisance_prior=cfg.nuisance_widths,
     )
 
 
@@ -227,6 +263,49 @@ def fisher_summary(cat: Catalog, cfg: Configuration, errors: str = "total") -> d
     z, _, sigma = catalog_data(cat, errors)
     s = np.asarray(fisher_sigmas(cosmo, z, sigma))
     return {"sigma_H0_over_H0": float(s[0] / cfg.H0), "sigma_Om": float(s[1])}
+
+
+MARGINALISATIONS = {
+    "paper": None,
+    "sky known": {"theta": 0.0, "phi": 0.0},
+    "sky free": {},
+}
+"""The nuisance priors compared in the report: the paper's (every parameter but (d_L, v)
+known), (psi, phi_c, t_c, M_c, eta) marginalised with the sky known from the
+counterpart, and all seven marginalised."""
+Z_BINS = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0)
+
+
+def marginalised_comparison(cat: Catalog, cfg: Configuration) -> dict:
+    """sigma_dL/d_L per redshift bin and sigma(H0)/H0 of one catalog's events, for each of
+    `MARGINALISATIONS` (the same events and prior; only the Fisher changes)."""
+    net, cosmo = network_of(cfg), cosmology_of(cfg)
+    analysis = priors_of(cfg)[0]
+    ev = SourceParams(**{f: jnp.asarray(getattr(cat, f)) for f in SourceParams.__dataclass_fields__})
+    full = fisher_matrix(ev, net, ALL_PARAMETERS)
+    out = {}
+    for label, nuisance in MARGINALISATIONS.items():
+        if nuisance is None:
+            fim, flagged = jnp.asarray(cat.fisher), 0
+        else:
+            m = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance)
+            fim, flagged = m.fim, int(np.sum(np.asarray(m.ill_conditioned)))
+        err = np.asarray(distance_error(fim, ev.dl, ev.v, analysis, cfg.method).sigma)
+        sigma = np.sqrt(err**2 + cat.sigma_lens**2)
+        s = np.asarray(fisher_sigmas(cosmo, cat.z, sigma))
+        rel = err / cat.dl
+        bins = np.digitize(cat.z, Z_BINS) - 1
+        out[label] = {
+            "sigma_H0_over_H0": float(s[0] / cfg.H0),
+            "sigma_Om": float(s[1]),
+            "mean_sigma_dl_over_dl": float(np.mean(rel)),
+            "sigma_dl_over_dl_by_z": [
+                float(np.median(rel[bins == b])) if np.any(bins == b) else None
+                for b in range(len(Z_BINS) - 1)
+            ],
+            "ill_conditioned": flagged,
+        }
+    return out
 
 
 def lcdm_analysis(

@@ -20,6 +20,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax.scipy.special import log_ndtr
+from jax.scipy.stats import norm
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
@@ -135,6 +136,56 @@ class FlatPrior(Prior):
     def sample(self, key):
         # Isotropic orientations, face-off folded onto face-on: v uniform in [0, 1].
         return jax.random.uniform(key)
+
+
+class TabulatedPrior(Prior):
+    """A prior on the inclination given as a density in iota on [0, pi/2] (face-off folded).
+
+    Made for priors computed rather than assumed, e.g. the inclinations of the events a
+    jet model and an instrument detect (`jaxsiren.rates.implied_prior`). `density` is
+    p(iota) on the increasing grid `iota` [rad] (any normalisation, >= 0, the sin(iota) of
+    isotropy included); between nodes ln p is interpolated linearly. Drawn by inverse CDF
+    of a normal deviate, so a catalog or a forecast can use it like the Gaussian priors.
+    """
+
+    iota: Float[ArrayLike, " n"]
+    """Increasing nodes [rad] in [0, pi/2]."""
+    log_density: Float[ArrayLike, " n"]
+    """ln p(iota) at the nodes, floored at ln(1e-300) where p = 0."""
+    cdf: Float[ArrayLike, " n"]
+    """Cumulative distribution at the nodes (trapezoid in p), 0 to 1."""
+    iota_max: Float[ArrayLike, ""]
+    """Largest iota [rad] where p exceeds 1e-12 of its peak: the support used in quadrature."""
+
+    @classmethod
+    def from_density(cls, iota, density) -> "TabulatedPrior":
+        """The prior of density p(iota) >= 0 (any normalisation) tabulated at nodes `iota`."""
+        iota = jnp.asarray(iota, dtype=float)
+        p = jnp.asarray(density, dtype=float)
+        if iota.ndim != 1 or iota.shape != p.shape or iota.shape[0] < 3:
+            raise ValueError("iota and density must be 1-d arrays of the same length (>= 3)")
+        check_range("iota [rad]", iota, 0.0, jnp.pi / 2)
+        check_range("density", p, 0.0, jnp.inf, hi_open=True)
+        cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (p[1:] + p[:-1]) * jnp.diff(iota))])
+        top = jnp.max(p)
+        hi = jnp.max(jnp.where(p > 1e-12 * top, iota, iota[0]))
+        return cls(
+            iota=iota,
+            log_density=jnp.log(jnp.maximum(p / top, 1e-300)),
+            cdf=cum / cum[-1],
+            iota_max=jnp.minimum(hi + (iota[1] - iota[0]), iota[-1]),
+        )
+
+    def log_density_iota(self, iota, v_true):
+        return jnp.interp(iota, self.iota, self.log_density)
+
+    def support_v(self, v_true):
+        return jnp.cos(self.iota_max), 1.0
+
+    def v_from_deviate(self, xi):
+        # Inverse CDF at u = Phi(xi): a smooth function of xi (and of the table).
+        u = norm.cdf(xi)
+        return jnp.cos(jnp.interp(u, self.cdf, self.iota))
 
 
 class DistanceError(eqx.Module):

@@ -46,6 +46,8 @@ class Settings:
         self.n_resample = 20 if fast else 200
         self.n_angles = 16 if fast else 1024
         self.gp_starts = 1 if fast else 4
+        self.rate_sources = 2048 if fast else 32768  # sources behind each joint-rate estimate
+        self.rate_cases = RATE_CASES[-4:-2] if fast else RATE_CASES  # fast: ET+CE, power-law jet
         for k, v in overrides.items():
             if not hasattr(self, k):
                 raise ValueError(f"unknown setting {k!r}")
@@ -260,7 +262,36 @@ def reproduce(
         fig(plotting.plot_error_pairs(varied, labels=("varied v-bar", "fixed v-bar")), "error_varied_v")
         iota = {k: (cats[f"{k}-jet"], cats[k]) for k in ("B", "D")}
         fig(plotting.plot_error_pairs(iota, labels=("iota prior", "v prior")), "error_v_iota_BD")
+    # 7. Counterparts as physics (issue 11): nuisance parameters marginalised, joint rates,
+    # and a catalog whose events need a detected GRB, analysed with the jet's own prior.
+    counterparts = {"marginalised": {}, "rates": [], "jet_catalogs": {}}
+    with stage("counterparts"):
+        for k in PAPER_CONFIGS:
+            counterparts["marginalised"][k] = store(
+                f"marginalised_{k}", lambda k=k: pipeline.marginalised_comparison(cats[k], cfg_of(k))
+            )
+        for i, (net_name, jet_name, inst) in enumerate(st.rate_cases):
+            report("counterparts", i, len(st.rate_cases))
+            cfg = preset("B" if net_name == "ET+CE" else "D").replace(
+                jet=jet_name, instrument=inst, prior="implied", seed=seed
+            )
+            counterparts["rates"].append(
+                store(f"rates_{net_name}_{jet_name}_{inst}",
+                      lambda cfg=cfg: pipeline.joint_rates_of(cfg, st.rate_sources).to_dict())
+            )  # fmt: skip
+        for name in JET_CATALOGS:
+            cat = store(f"catalog_{name}", lambda name=name: pipeline.simulate(cfg_of(name)))
+            write_catalog(cat, out / "catalogs" / f"{name}.csv")
+            counterparts["jet_catalogs"][name] = {
+                **pipeline.fisher_summary(cat, cfg_of(name)),
+                "acceptance_rate": cat.acceptance_rate,
+                "median_z": float(np.median(cat.z)),
+                "mean_sigma_dl_over_dl": float(np.mean(cat.sigma_inst / cat.dl)),
+                "compare_to": name.split("-")[0],
+            }
+        report("counterparts", len(st.rate_cases), len(st.rate_cases))
     results = _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall)
+    results["counterparts"] = counterparts
     results["warnings"] = run_warnings
     results["resumed_units"] = store.loaded
     _write_text(out / "results.json", json.dumps(_clean(results), indent=1))
@@ -282,6 +313,16 @@ def _scatter_entry(c) -> dict:
         **pipeline.fisher_summary(cat, c),
         "gp_z_10pct": pipeline.gp_analysis(cat, c, n_starts=1)["gp_z_10pct"],
     }
+
+
+RATE_CASES = tuple(
+    (n, j, i)
+    for n in ("ET", "ET+CE")
+    for j in ("power-law-salafia2023", "gaussian-gw170817")
+    for i in ("Fermi-GBM", "THESEUS-XGIS")
+)
+"""(network, jet, instrument) of the report's joint-rate table."""
+JET_CATALOGS = ("B-jet-gbm",)
 
 
 def _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall):
@@ -423,9 +464,55 @@ def render_report(res: dict) -> str:
                 f"| {group} | {label} | {e['sigma_H0_over_H0']:.4%} | {e['paper']['sigma_H0_over_H0']:.3%} | "
                 f"{e['sigma_Om']:.4f} | {e['paper']['sigma_Om']} | {e['mean_rel_error']:.4f} |"
             )
+    lines += _render_counterparts(res.get("counterparts"), r)
     lines += ["", "## Figures", ""]
     lines += [f"![{Path(f).stem}]({f})" for f in res["figures"]]
     lines += ["", "## Catalogs", ""] + [f"- [{f}]({f})" for f in res["catalog_files"]]
     lines += ["", "## Run", "", f"versions: {res['versions']}", "", "wall time per stage [s]: " + ", ".join(
         f"{k} {v}" for k, v in res["wall_time_s"].items())]  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def _render_counterparts(c: dict | None, r: dict) -> list[str]:
+    """REPORT.md lines of the counterpart section (nothing for results without one)."""
+    if not c:
+        return []
+    lines = ["", "## Nuisance parameters marginalised (same events, same prior)", "",
+             "sigma(H0)/H0 with H0 and Om free. paper: every parameter but (d_L, v) known; "
+             "sky known: psi, phi_c, t_c, M_c, eta marginalised; sky free: all seven.", "",
+             "| config | Fisher | sigma(H0)/H0 | sigma(Om) | mean sigma_dL/dL | median sigma_dL/dL by z bin "
+             f"{list(zip(pipeline.Z_BINS[:-1], pipeline.Z_BINS[1:], strict=True))} | ill-conditioned |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for k, rows in c["marginalised"].items():
+        for label, e in rows.items():
+            by_z = ", ".join(_fmt(x, 3) for x in e["sigma_dl_over_dl_by_z"])
+            lines.append(f"| {k} | {label} | {e['sigma_H0_over_H0']:.3%} | {e['sigma_Om']:.4f} | "
+                         f"{e['mean_sigma_dl_over_dl']:.4f} | {by_z} | {e['ill_conditioned']} |")  # fmt: skip
+    lines += ["", "## Joint GW + short-GRB rates (structured jets, gamma-ray instruments)", "",
+              "Local BNS rate R0 as given (Gpc^-3 yr^-1); years for sigma(H0)/H0 = 1% (0.5%) from the "
+              "joint events alone, analysed with the inclination prior the jet implies.", "",
+              "| network | jet | instrument | R0 | GW /yr | GRB in view /yr | joint /yr | z 10/50/90% | "
+              "iota 50/90% [deg] | events for 1% | years to 1% | years to 0.5% |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for e in c["rates"]:
+        zq = "/".join(f"{x:.2f}" for x in e["z_quantiles"].values())
+        iq = "/".join(f"{e['iota_quantiles_deg'][q]:.1f}" for q in ("0.5", "0.9"))
+        lines.append(
+            f"| {e['network']} | {e['jet']} | {e['instrument']} | {e['local_rate_Gpc3_yr']:g} | "
+            f"{e['gw_rate_per_yr']:.3g} | {e['grb_rate_per_yr']:.3g} | {e['joint_rate_per_yr']:.3g} | {zq} | "
+            f"{iq} | {_fmt(e['events_to_1pct_H0'], 3)} | {_fmt(e['years_to_1pct_H0'], 3)} | "
+            f"{_fmt(e['years_to_0.5pct_H0'], 3)} |"
+        )
+    lines += ["", "## Catalogs whose events need a detected GRB", "",
+              "| catalog | acceptance | median z | mean sigma_dL/dL | sigma(H0)/H0 | sigma(Om) | "
+              "paper-assumption catalog | its sigma(H0)/H0 |",
+              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, e in c["jet_catalogs"].items():
+        ref = e["compare_to"]
+        ref_s = r[ref]["sigma_H0_over_H0"] if ref in r else None
+        lines.append(
+            f"| {name} | {e['acceptance_rate']:.2e} | {e['median_z']:.2f} | "
+            f"{e['mean_sigma_dl_over_dl']:.4f} | {e['sigma_H0_over_H0']:.3%} | {e['sigma_Om']:.4f} | {ref} | "
+            f"{'-' if ref_s is None else f'{ref_s:.3%}'} |"
+        )
+    return lines

@@ -60,3 +60,35 @@ def test_unknown_keys_and_bad_files(tmp_path):
     ok = tmp_path / "mine.toml"
     ok.write_text('network = "ET"\nsigma_v = 0.01\n')
     assert config.load_configuration(ok).name == "mine"
+
+
+def test_counterpart_and_marginalised_presets(tmp_path):
+    b = config.preset("B-jet-gbm")
+    assert (b.network, b.jet, b.instrument, b.prior) == (
+        "ET+CE",
+        "power-law-salafia2023",
+        "Fermi-GBM",
+        "implied",
+    )
+    assert config.preset("D-jet-gbm").network == "ET"
+    m = config.preset("C-marginalised")
+    assert m.fisher == "marginalised" and m.nuisance_widths == {"theta": 0.0, "phi": 0.0}
+    assert config.preset("C").nuisance_widths is None  # the paper's block
+    # A TOML round trip keeps the nuisance table, infinite widths included.
+    cfg = m.replace(nuisance_prior={"tc": 0.01, "psi": math.inf, "theta": 0.0})
+    path = tmp_path / "m.toml"
+    path.write_text(cfg.to_toml())
+    assert config.load_configuration(path) == cfg.replace(name="C-marginalised")
+    with pytest.raises(ValueError, match='nuisance_prior needs fisher = "marginalised"'):
+        config.preset("C").replace(nuisance_prior={"tc": 0.01})
+    with pytest.raises(ValueError, match="local_rate"):
+        b.replace(local_rate=-1.0)
+
+
+def test_the_counterpart_example_loads():
+    from pathlib import Path
+
+    path = Path(__file__).parent.parent / "examples" / "jet_theseus_marginalised.toml"
+    cfg = config.load_configuration(path)
+    assert (cfg.jet, cfg.instrument, cfg.fisher) == ("gaussian-gw170817", "THESEUS-XGIS", "marginalised")
+    assert cfg.nuisance_widths == {"theta": 0.0, "phi": 0.0, "tc": 0.01}

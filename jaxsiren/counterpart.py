@@ -1,0 +1,295 @@
+"""The short-GRB counterpart as physics: structured jets, gamma-ray instruments, and the
+probability that a source's prompt emission triggers an instrument.
+
+A jet's isotropic-equivalent peak luminosity falls with the viewing angle theta_v
+(the inclination folded onto [0, pi/2]): L(theta_v) = L_c l(theta_v). A source at
+redshift z and luminosity distance d_L then has peak flux
+
+    P = L / (4 pi d_L^2) * int_{E1 (1+z)}^{E2 (1+z)} N(E) dE / int_{1 keV}^{10 MeV} E N(E) dE
+
+in the instrument band [E1, E2] (photons cm^-2 s^-1; with E N(E) in the numerator it is
+an energy flux, erg cm^-2 s^-1). N(E) is the rest-frame photon spectrum, a cut-off power
+law with peak energy E_p. The detection probability is that of P above the instrument's
+threshold, times its sky fraction and duty cycle; it is smooth (a normal CDF in ln P, or
+the jet's luminosity function), so it joins the design gradients as the GW selection does.
+
+Every preset names its source. Where the sources we could read give no number, the
+value is marked as our assumption; see the research note ``counterparts_and_sites.md``.
+"""
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.special
+from jax.scipy.stats import norm
+from jaxtyping import Array, ArrayLike, Float
+
+from jaxsiren._checks import check_range
+from jaxsiren._quadrature import gauss_legendre
+
+KEV_ERG = 1.602176634e-9
+"""1 keV in erg."""
+MPC_CM = 3.0856775814913673e24
+"""1 Mpc in cm."""
+BOLOMETRIC_KEV = (1.0, 1.0e4)
+"""Rest-frame band [keV] in which jet luminosities are quoted (1 keV - 10 MeV)."""
+_N_ENERGY_NODES = 48
+
+
+class Jet(eqx.Module):
+    """A structured jet: its profile l(theta_v), core luminosity and spectrum.
+
+    `profile` "gaussian": l = exp(-theta_v^2 / (2 theta_c^2)); "power_law": l = 1 inside
+    theta_c and (theta_v/theta_c)^(-alpha_l) outside (Salafia et al. 2023). `lf_slope`
+    None: every jet has core luminosity `l_core`; a number A: l_core is the lower end of
+    a power-law luminosity function p(L_c) ~ L_c^(-A), L_c >= l_core.
+    """
+
+    profile: str = eqx.field(static=True)
+    theta_c: Float[ArrayLike, ""]
+    """Core angle [rad]."""
+    l_core: Float[ArrayLike, ""]
+    """Core (on-axis) isotropic-equivalent peak luminosity [erg/s], 1 keV - 10 MeV rest frame."""
+    alpha_l: Float[ArrayLike, ""] = 4.7
+    """Power-law wing slope (profile "power_law")."""
+    lf_slope: Float[ArrayLike, ""] | None = None
+    """Slope A of the luminosity function above `l_core`; None: one luminosity for all jets."""
+    e_peak_kev: Float[ArrayLike, ""] = 1000.0
+    """Rest-frame peak energy of E^2 N(E) on the jet axis [keV]."""
+    e_peak_slope: Float[ArrayLike, ""] = 0.0
+    """E_p(theta_v) = e_peak_kev * l(theta_v)^e_peak_slope (off-axis softening)."""
+    alpha_spec: Float[ArrayLike, ""] = -0.6
+    """Low-energy photon index of the cut-off power law N(E) ~ E^alpha exp(-(2+alpha) E/E_p)."""
+
+    def __check_init__(self):
+        if self.profile not in ("gaussian", "power_law"):
+            raise ValueError(f"profile must be 'gaussian' or 'power_law', got {self.profile!r}")
+        check_range("theta_c [rad]", self.theta_c, 0.0, jnp.pi / 2, lo_open=True)
+        check_range("l_core [erg/s]", self.l_core, 0.0, jnp.inf, lo_open=True, hi_open=True)
+        check_range("alpha_l", self.alpha_l, 0.0, jnp.inf, lo_open=True, hi_open=True)
+        if self.lf_slope is not None:
+            check_range("lf_slope", self.lf_slope, 1.0, jnp.inf, lo_open=True, hi_open=True)
+        check_range("e_peak_kev [keV]", self.e_peak_kev, 0.0, jnp.inf, lo_open=True, hi_open=True)
+        check_range("alpha_spec", self.alpha_spec, -2.0, 1.0, lo_open=True)
+
+
+def viewing_angle(v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
+    """theta_v [rad] in [0, pi/2] of a source with v = cos(iota) (face-off folded onto face-on).
+
+    The square root's derivative is infinite at |v| = 1; the double where keeps it out
+    of gradients there (theta_v has zero weight exactly on axis in every integral here).
+    """
+    a = jnp.abs(jnp.asarray(v, dtype=float))
+    inside = a < 1.0
+    return jnp.where(inside, jnp.arccos(jnp.where(inside, a, 0.0)), 0.0)
+
+
+def log_profile(jet: Jet, theta_v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
+    """ln l(theta_v) of `jet` (in logs: far off axis l underflows, its logarithm does not)."""
+    x = jnp.asarray(theta_v) / jet.theta_c
+    if jet.profile == "gaussian":
+        return -0.5 * x**2
+    # Continuous at the core edge (a kink, not a jump): both branches are 0 there.
+    return -jet.alpha_l * jnp.log(jnp.maximum(x, 1.0))
+
+
+def profile(jet: Jet, theta_v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
+    """l(theta_v) = L(theta_v)/L_c of `jet`."""
+    return jnp.exp(log_profile(jet, theta_v))
+
+
+@dataclasses.dataclass(frozen=True)
+class Instrument:
+    """A gamma-ray monitor: trigger band, peak-flux threshold, sky fraction and duty cycle."""
+
+    name: str
+    band_kev: tuple[float, float]
+    threshold: float
+    """Peak-flux threshold: ph cm^-2 s^-1 (`flux` "photon") or erg cm^-2 s^-1 ("energy")."""
+    flux: str
+    sky_fraction: float
+    """Field of view / 4 pi."""
+    duty_cycle: float
+    source: str
+    """Where each number comes from ([A] abstract, [C] code, assumption), as in the research note."""
+
+    def __post_init__(self):
+        lo, hi = self.band_kev
+        if not 0 < lo < hi:
+            raise ValueError(f"band_kev must be (E1, E2) with 0 < E1 < E2 [keV], got {self.band_kev}")
+        if self.flux not in ("photon", "energy"):
+            raise ValueError(f"flux must be 'photon' or 'energy', got {self.flux!r}")
+        if not self.threshold > 0:
+            raise ValueError(f"threshold must be > 0, got {self.threshold}")
+        for field in ("sky_fraction", "duty_cycle"):
+            if not 0 < getattr(self, field) <= 1:
+                raise ValueError(f"{field} must be in (0, 1], got {getattr(self, field)}")
+
+    @property
+    def efficiency(self) -> float:
+        """Sky fraction times duty cycle: the chance a burst falls in view while observing."""
+        return self.sky_fraction * self.duty_cycle
+
+
+INSTRUMENTS = {
+    "Fermi-GBM": Instrument(
+        "Fermi-GBM", (50.0, 300.0), 0.7, "photon", 0.70, 0.85,
+        "0.7 ph/cm2/s in 50-300 keV, 1 s peak: Meegan et al. 2009 [A]; 8.8 sr unocculted sky "
+        "(gcn.nasa.gov) [A]; duty cycle 0.85 for SAA passages: our assumption (no number found)",
+    ),
+    "Swift-BAT": Instrument(
+        "Swift-BAT", (15.0, 150.0), 1.5, "photon", 0.11, 0.90,
+        "15-150 keV: Barthelmy et al. 2005 [A]; 1.5 ph/cm2/s (short-burst trigger): GWToolbox "
+        "HE_detectors.py [C]; 1.4 sr half-coded [A]; duty cycle 0.90: our assumption",
+    ),
+    "SVOM-ECLAIRs": Instrument(
+        "SVOM-ECLAIRs", (4.0, 250.0), 2.0e-8, "energy", 0.16, 0.90,
+        "4-250 keV and 2e-8 erg/cm2/s: GWToolbox HE_detectors.py [C]; 2 sr [A]; duty cycle "
+        "0.90: our assumption",
+    ),
+    "THESEUS-XGIS": Instrument(
+        "THESEUS-XGIS", (2.0, 150.0), 1.0e-8, "energy", 0.16, 0.90,
+        "2-150 keV imaging band and 2 sr: Labanti et al. 2021 [A]; threshold 1e-8 erg/cm2/s "
+        "and duty cycle 0.90: our assumptions (no published threshold found)",
+    ),
+}  # fmt: skip
+"""Instruments by name; each `source` says which numbers are published and which assumed."""
+
+
+GW170817_VIEW_DEG = 20.0
+"""Viewing angle of GW170817 [deg] (Mooley et al. 2018: 20 +- 5)."""
+GRB170817A_L_ISO = 1.6e47
+"""Isotropic-equivalent peak luminosity of GRB 170817A [erg/s] (Goldstein et al. 2017, ApJL 848, L14)."""
+GRB170817A_E_PEAK_KEV = 185.0
+"""Peak energy of GRB 170817A's main pulse [keV] (Goldstein et al. 2017; z = 0.0098 ignored)."""
+
+
+def _gaussian_170817_jet() -> Jet:
+    # Calibrated on GW170817: theta_c = 4.7 deg (Howell et al. 2019, as quoted by the paper);
+    # L_c so that L(20 deg) is GRB 170817A's L_iso; E_p falls off axis as l^s with s such
+    # that E_p(20 deg) is its 185 keV from 1 MeV on axis (the on-axis 1 MeV: our assumption).
+    theta_c = math.radians(4.7)
+    ln_l = -0.5 * (GW170817_VIEW_DEG / 4.7) ** 2
+    slope = math.log(GRB170817A_E_PEAK_KEV / 1000.0) / ln_l
+    return Jet("gaussian", theta_c, GRB170817A_L_ISO / math.exp(ln_l), e_peak_slope=slope)
+
+
+JETS = {
+    "gaussian-gw170817": _gaussian_170817_jet,
+    # Salafia, Ravasio, Ghirlanda & Mandel 2023 (arXiv:2306.15488) [A]: quasi-universal
+    # power-law jet, theta_c = 2.1 deg, alpha_L = 4.7, p(L_c) ~ L_c^-3.2 above 5e51 erg/s,
+    # E_p ~ L^0.4 (applied here along the profile). E_p on axis 1 MeV: our assumption.
+    "power-law-salafia2023": lambda: Jet(
+        "power_law", math.radians(2.1), 5.0e51, alpha_l=4.7, lf_slope=3.2, e_peak_slope=0.4
+    ),
+}
+"""Jet models by name (functions, so each call gives a fresh pytree)."""
+
+
+def jet(name: str) -> Jet:
+    """A jet model by name (`JETS`)."""
+    if name not in JETS:
+        raise ValueError(f"unknown jet {name!r}; jets are {sorted(JETS)}")
+    return JETS[name]()
+
+
+def instrument(name: str) -> Instrument:
+    """A gamma-ray instrument by name (`INSTRUMENTS`)."""
+    if name not in INSTRUMENTS:
+        raise ValueError(f"unknown instrument {name!r}; instruments are {sorted(INSTRUMENTS)}")
+    return INSTRUMENTS[name]
+
+
+def _log_spectrum(jet: Jet, e_kev, e_peak_kev):
+    """ln N(E) of the cut-off power law (unnormalised), E in keV."""
+    return jet.alpha_spec * jnp.log(e_kev) - (2.0 + jet.alpha_spec) * e_kev / e_peak_kev
+
+
+def _log_band_integral(jet, lo_kev, hi_kev, e_peak_kev, moment):
+    """ln int E^moment N(E) dE over [lo, hi] (Gauss-Legendre in ln E, summed in logs so a
+    spectrum far softer than the band gives a large negative number, not log(0))."""
+    u, w = gauss_legendre(jnp.log(lo_kev), jnp.log(hi_kev), _N_ENERGY_NODES)
+    # dE = E du: one more power of E.
+    terms = jnp.log(w) + (moment + 1.0) * u + _log_spectrum(jet, jnp.exp(u), e_peak_kev[..., None])
+    return jax.scipy.special.logsumexp(terms, axis=-1)
+
+
+def log_band_fraction(jet: Jet, inst: Instrument, z, log_e_peak_kev):
+    """ln of the observed band flux per unit bolometric energy flux (photons/erg or 1)."""
+    z, log_ep = jnp.broadcast_arrays(jnp.asarray(z, dtype=float), jnp.asarray(log_e_peak_kev, dtype=float))
+    ep = jnp.exp(log_ep)
+    lo, hi = inst.band_kev
+    moment = 0.0 if inst.flux == "photon" else 1.0
+    num = _log_band_integral(jet, lo * (1.0 + z), hi * (1.0 + z), ep, moment)
+    den = _log_band_integral(jet, *(jnp.full_like(z, b) for b in BOLOMETRIC_KEV), ep, 1.0)
+    # Rest-frame keV -> erg in the bolometric energy; photon counts carry 1/KEV_ERG.
+    return num - den - (jnp.log(KEV_ERG) if inst.flux == "photon" else 0.0)
+
+
+def band_fraction(jet: Jet, inst: Instrument, z, e_peak_kev):
+    """Observed band flux per unit bolometric energy flux: photons/erg ("photon") or 1 ("energy")."""
+    return jnp.exp(log_band_fraction(jet, inst, z, jnp.log(jnp.asarray(e_peak_kev, dtype=float))))
+
+
+def log_peak_flux_per_core_luminosity(jet: Jet, inst: Instrument, z, dl_mpc, v):
+    """ln of `peak_flux_per_core_luminosity` (finite however far off axis)."""
+    log_l = log_profile(jet, viewing_angle(v))
+    log_ep = jnp.log(jet.e_peak_kev) + jet.e_peak_slope * log_l
+    log_area = jnp.log(4.0 * jnp.pi) + 2.0 * (jnp.log(jnp.asarray(dl_mpc)) + jnp.log(MPC_CM))
+    return log_l - log_area + log_band_fraction(jet, inst, z, log_ep)
+
+
+def peak_flux_per_core_luminosity(jet: Jet, inst: Instrument, z, dl_mpc, v):
+    """Peak flux in `inst`'s band and units for a core luminosity of 1 erg/s.
+
+    Times L_c [erg/s] it is the source's peak flux. z may be traced (design gradients),
+    as may d_L [Mpc] and v.
+    """
+    return jnp.exp(log_peak_flux_per_core_luminosity(jet, inst, z, dl_mpc, v))
+
+
+DEFAULT_FLUX_TAU = 0.1
+"""Width in ln(peak flux) of the smooth trigger threshold of a one-luminosity jet (tau -> 0:
+the hard cut). 0.1 is a 10% flux uncertainty at threshold, well inside the factor-of-2
+spread of instruments' quoted thresholds."""
+
+
+def detection_probability(
+    jet: Jet, inst: Instrument, z, dl_mpc, v, *, tau=DEFAULT_FLUX_TAU, in_view: bool = True
+) -> Float[Array, "*n"]:
+    """Probability that the prompt emission of a source at (z, d_L [Mpc], v) triggers `inst`.
+
+    One-luminosity jets: Phi(ln(P/P_th)/tau), the smooth counterpart of P > P_th (tau -> 0
+    is the cut; tau must be > 0). Jets with a luminosity function: P(L_c > L_needed) =
+    min(1, (L_needed/l_core)^(1 - A)), continuous in every input. `in_view` multiplies by
+    the instrument's sky fraction times duty cycle.
+    """
+    # ln of the core luminosity needed to reach threshold, relative to l_core.
+    ln_ratio = (
+        jnp.log(inst.threshold)
+        - log_peak_flux_per_core_luminosity(jet, inst, z, dl_mpc, v)
+        - jnp.log(jet.l_core)
+    )
+    if jet.lf_slope is None:
+        p = norm.cdf(-ln_ratio / tau)
+    else:
+        p = jnp.exp((1.0 - jet.lf_slope) * jnp.maximum(ln_ratio, 0.0))
+    return p * (inst.efficiency if in_view else 1.0)
+
+
+__all__ = [
+    "INSTRUMENTS",
+    "JETS",
+    "Instrument",
+    "Jet",
+    "band_fraction",
+    "detection_probability",
+    "instrument",
+    "jet",
+    "peak_flux_per_core_luminosity",
+    "profile",
+    "viewing_angle",
+]

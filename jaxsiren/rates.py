@@ -1,0 +1,256 @@
+"""Joint GW + short-GRB detections per year, their distributions, the inclination prior a
+jet model implies, and the years of observation a target sigma(H0)/H0 needs.
+
+The population's redshift distribution is normalised to a local BNS rate R0 [Gpc^-3
+yr^-1]: the all-sky rate is R0 * int R_m(z)/R_m(0) dV_C/dz /(1+z) dz over (0, z_max).
+For N sources drawn from it (sky, masses, t_c, psi, phi_c; redshifts from a proposal
+tilted towards z = 0 and importance-weighted, `Z_TILT`), the inclination is not drawn
+but integrated on a grid: the network SNR is exactly a quadratic form in (1 + v^2, v)
+(the strain is (1+v^2) F+ h + 2 i v Fx h), so three SNR evaluations per source give
+rho(v) for every v. A source at node iota_j is then GW-detected if rho > rho_th and
+GRB-detected with `counterpart.detection_probability`; the joint fraction is the mean
+over sources of int sin(iota) P_GW P_GRB d(iota) on [0, pi/2] (face-off folded onto
+face-on), times the instrument's sky fraction and duty cycle.
+
+sigma(H0)/H0: each source gets one inclination drawn from its joint-detection weights,
+its (d_L, v) Fisher matrix, its d_L error under the implied prior, lensing added; the
+Lambda-CDM Fisher of the events, weighted by each source's joint-detection probability,
+is the information per joint event, so N events give sigma/sqrt(N).
+"""
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsiren._checks import require_x64
+from jaxsiren.cosmology import Cosmology
+from jaxsiren.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
+from jaxsiren.fisher import fisher_matrix, invert_fisher
+from jaxsiren.inference import cosmology_fisher
+from jaxsiren.network import Network, snr
+from jaxsiren.population import (
+    Population,
+    RedshiftTable,
+    draw_sources,
+    merger_rate,
+    redshift_density,
+    redshift_table,
+)
+from jaxsiren.priors import FlatPrior, TabulatedPrior, distance_error, lensing_error, total_error
+
+DEFAULT_LOCAL_RATE = 300.0
+"""Local BNS merger rate [Gpc^-3 yr^-1]: the fiducial of Nitz & Dal Canton 2021
+(arXiv:2106.15259), inside the LVK range 10-1700 (as cited by Ronchini et al. 2022)."""
+N_IOTA = 513
+"""Nodes of the inclination grid on [0, pi/2] (0.18 deg apart: ~12 per core of 2.1 deg)."""
+_SOURCE_BLOCK = 2048
+
+
+def bns_rate_per_yr(cosmo: Cosmology, pop: Population, local_rate=DEFAULT_LOCAL_RATE, n_z: int = 4001):
+    """All-sky BNS mergers per observer-frame year on (0, z_max) for local rate R0 [Gpc^-3 yr^-1]."""
+    z = jnp.linspace(0.0, pop.z_max, n_z)
+    density = redshift_density(cosmo, pop, z) / merger_rate(cosmo, pop, 0.0)  # Mpc^3 per unit z
+    return local_rate * 1e-9 * jnp.trapezoid(density, z)
+
+
+def snr_quadratic(params, net: Network, **kw):
+    """(A, B, G) of each source with rho^2(v) = A (1+v^2)^2 + B v^2 + G (1+v^2) v.
+
+    From the SNR at v = 0, 1/2 and 1 (the other parameters as given).
+    """
+
+    def rho2(v):
+        return np.asarray(snr(dataclasses.replace(params, v=np.full(np.shape(params.dl), v)), net, **kw)) ** 2
+
+    s0, s5, s1 = rho2(0.0), rho2(0.5), rho2(1.0)
+    a = s0
+    g = 2.0 * (4.0 * s5 - 2.25 * a - s1)
+    b = s1 - 4.0 * a - 2.0 * g
+    return a, b, g
+
+
+def snr_at(quad, v):
+    """Network SNR at inclination v = cos(iota) from `snr_quadratic`'s (A, B, G)."""
+    a, b, g = (jnp.asarray(x)[..., None] for x in quad)
+    p = 1.0 + v**2
+    return jnp.sqrt(jnp.maximum(a * p**2 + b * v**2 + g * p * v, 0.0))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class JointRates:
+    """Joint GW + GRB detection statistics of one network, jet and instrument."""
+
+    network: str
+    jet: str
+    instrument: str
+    local_rate: float
+    """R0 [Gpc^-3 yr^-1]."""
+    bns_rate_per_yr: float
+    """All-sky mergers per year on (0, z_max)."""
+    gw_rate_per_yr: float
+    """Mergers above the SNR threshold per year."""
+    grb_rate_per_yr: float
+    """Prompt emissions above the instrument's threshold, in view, per year (GW or not)."""
+    joint_rate_per_yr: float
+    z_quantiles: dict
+    """Redshift of joint events: 10%, 50% and 90% quantiles."""
+    iota_quantiles_deg: dict
+    """Inclination [deg] of joint events: 50%, 90% and 99% quantiles."""
+    sigma_h0_over_h0_one_event: float
+    """sigma(H0)/H0 per joint event (sigma for N events is this / sqrt(N)); H0, Om free."""
+    prior: TabulatedPrior
+    """The inclination prior of the joint events (`TabulatedPrior`)."""
+    n_sources: int
+
+    def events_for(self, target: float) -> float:
+        """Joint events for sigma(H0)/H0 = target."""
+        return (self.sigma_h0_over_h0_one_event / target) ** 2
+
+    def years_for(self, target: float) -> float:
+        """Years of observation for sigma(H0)/H0 = target (inf if there are no joint events)."""
+        if not self.joint_rate_per_yr > 0:
+            return float("inf")
+        return self.events_for(target) / self.joint_rate_per_yr
+
+    def to_dict(self) -> dict:
+        return {
+            "network": self.network,
+            "jet": self.jet,
+            "instrument": self.instrument,
+            "local_rate_Gpc3_yr": self.local_rate,
+            "bns_rate_per_yr": self.bns_rate_per_yr,
+            "gw_rate_per_yr": self.gw_rate_per_yr,
+            "grb_rate_per_yr": self.grb_rate_per_yr,
+            "joint_rate_per_yr": self.joint_rate_per_yr,
+            "z_quantiles": self.z_quantiles,
+            "iota_quantiles_deg": self.iota_quantiles_deg,
+            "sigma_H0_over_H0_one_event": self.sigma_h0_over_h0_one_event,
+            "events_to_1pct_H0": self.events_for(0.01),
+            "years_to_1pct_H0": self.years_for(0.01),
+            "years_to_0.5pct_H0": self.years_for(0.005),
+            "n_sources": self.n_sources,
+        }
+
+
+Z_TILT = 0.1
+"""Sources are drawn from q(z) ~ p(z)/(z + Z_TILT) and weighted by p/q: nearby events are
+rare but each carries up to ~100x the H0 information of one at z ~ 1 (its error is the v
+prior's floor), so without the tilt the information per event converges slowly."""
+
+
+def _tilted_table(table: RedshiftTable) -> tuple[RedshiftTable, float]:
+    """The redshift table of q(z) = p(z)/(z + Z_TILT)/norm and norm."""
+    z = np.asarray(table.z)
+    pdf = np.asarray(table.pdf) / (z + Z_TILT)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(z))])
+    norm = float(cum[-1])
+    return RedshiftTable(z=jnp.asarray(z), pdf=jnp.asarray(pdf / norm), cdf=jnp.asarray(cum / norm)), norm
+
+
+@functools.partial(jax.jit, static_argnames=("inst",))
+def _grid_weights(quad, z, dl, iota, jet: Jet, inst: Instrument, threshold, flux_tau):
+    """(P_GW, P_GRB) of each source at each node iota_j, (n_sources, n_iota); GRB not x in-view."""
+    v = jnp.cos(iota)
+    p_gw = (snr_at(quad, v) > threshold).astype(float)
+    p_grb = detection_probability(jet, inst, z[:, None], dl[:, None], v, tau=flux_tau, in_view=False)
+    return p_gw, p_grb
+
+
+def joint_rates(
+    key,
+    *,
+    network: Network,
+    snr_threshold: float,
+    jet: Jet,
+    instrument: Instrument,
+    cosmo: Cosmology,
+    population: Population,
+    local_rate: float = DEFAULT_LOCAL_RATE,
+    n_sources: int = 20_000,
+    flux_tau=DEFAULT_FLUX_TAU,
+    jet_name: str = "",
+) -> JointRates:
+    """Joint GW + GRB rates, distributions, implied prior and sigma(H0) per event (module docstring)."""
+    require_x64("jaxsiren.joint_rates")
+    if not n_sources >= 100:
+        raise ValueError(f"n_sources must be >= 100, got {n_sources}")
+    if not local_rate > 0:
+        raise ValueError(f"local_rate must be > 0 [Gpc^-3 yr^-1], got {local_rate}")
+    if not snr_threshold > 0:
+        raise ValueError(f"snr_threshold must be > 0, got {snr_threshold}")
+    key_src, key_iota = jax.random.split(key)
+    proposal, tilt_norm = _tilted_table(redshift_table(cosmo, population))
+    src = draw_sources(key_src, jnp.arange(n_sources), proposal, population, FlatPrior(), cosmo)
+    params = jax.tree.map(np.asarray, src.params)
+    z = np.asarray(src.z)
+    # Importance weights p(z)/q(z) of the tilted draw (exact: q = p/(z + Z_TILT)/norm).
+    r = tilt_norm * (z + Z_TILT)
+    quad = snr_quadratic(params, network)
+    iota = jnp.linspace(0.0, jnp.pi / 2, N_IOTA)
+    trap = np.full(N_IOTA, float(iota[1] - iota[0]))
+    trap[[0, -1]] *= 0.5
+    w = jnp.asarray(trap) * jnp.sin(iota)  # isotropic density on [0, pi/2], integrates to 1
+    pad = -n_sources % _SOURCE_BLOCK
+    padded = [np.concatenate([x, np.repeat(x[-1:], pad)]) for x in (*quad, z, params.dl)]
+    gw, grb, joint, both, choice = [], [], [], 0.0, []
+    for lo in range(0, n_sources, _SOURCE_BLOCK):
+        a, b, g, zb, dlb = (jnp.asarray(x[lo : lo + _SOURCE_BLOCK]) for x in padded)
+        p_gw, p_grb = _grid_weights((a, b, g), zb, dlb, iota, jet, instrument, snr_threshold, flux_tau)
+        n = min(_SOURCE_BLOCK, n_sources - lo)
+        p_gw, p_grb = p_gw[:n], p_grb[:n]
+        q = w * p_gw * p_grb
+        rb = jnp.asarray(r[lo : lo + n])[:, None]
+        gw.append(np.asarray(jnp.sum(w * p_gw, -1)))
+        grb.append(np.asarray(jnp.sum(w * p_grb, -1)))
+        joint.append(np.asarray(jnp.sum(q, -1)))
+        both = both + np.asarray(jnp.sum(rb * p_gw * p_grb, 0))
+        logits = jnp.where(q > 0, jnp.log(jnp.where(q > 0, q, 1.0)), -jnp.inf)
+        choice.append(np.asarray(jax.random.categorical(jax.random.fold_in(key_iota, lo), logits, axis=-1)))
+    w_src = np.concatenate(joint) * r  # joint-detection weight of each source, importance-weighted
+    rate = float(bns_rate_per_yr(cosmo, population, local_rate))
+    eff = instrument.efficiency
+    iota_np = np.asarray(iota)
+    density = np.sin(iota_np) * both  # p(iota) of joint events, up to normalisation
+    if not density.sum() > 0:
+        raise ValueError(
+            f"no joint detections among {n_sources} sources ({instrument.name}, threshold "
+            f"{instrument.threshold}); raise n_sources or check the jet and instrument"
+        )
+    prior = TabulatedPrior.from_density(iota_np, density)
+    cdf = np.cumsum(density) / density.sum()
+    z_order = np.argsort(z)
+    z_cdf = np.cumsum(w_src[z_order]) / w_src.sum()
+    # sigma(H0) per joint event: one inclination per jointly detectable source.
+    hit = w_src > 0
+    v_hit = np.cos(iota_np[np.concatenate(choice)[hit]])
+    ev = jax.tree.map(lambda x: x[hit], params)
+    ev = dataclasses.replace(ev, v=v_hit)
+    fim = fisher_matrix(ev, network)
+    err = distance_error(fim, ev.dl, ev.v, prior)
+    sigma = np.asarray(total_error(err.sigma, lensing_error(z[hit], ev.dl)))
+    weight = w_src[hit] / w_src[hit].sum()
+    f_one = cosmology_fisher(cosmo, z[hit], sigma / np.sqrt(weight))
+    sigma_h0 = float(np.sqrt(np.asarray(invert_fisher(f_one).cov)[0, 0])) / float(cosmo.H0)
+    return JointRates(
+        network=network.name,
+        jet=jet_name or jet.profile,
+        instrument=instrument.name,
+        local_rate=float(local_rate),
+        bns_rate_per_yr=rate,
+        gw_rate_per_yr=rate * float(np.mean(np.concatenate(gw) * r)),
+        grb_rate_per_yr=rate * eff * float(np.mean(np.concatenate(grb) * r)),
+        joint_rate_per_yr=rate * eff * float(np.mean(w_src)),
+        z_quantiles={f"{q:g}": float(np.interp(q, z_cdf, z[z_order])) for q in (0.1, 0.5, 0.9)},
+        iota_quantiles_deg={
+            f"{q:g}": float(np.degrees(np.interp(q, cdf, iota_np))) for q in (0.5, 0.9, 0.99)
+        },
+        sigma_h0_over_h0_one_event=sigma_h0,
+        prior=prior,
+        n_sources=int(n_sources),
+    )
+
+
+__all__ = ["DEFAULT_LOCAL_RATE", "JointRates", "bns_rate_per_yr", "joint_rates", "snr_at", "snr_quadratic"]

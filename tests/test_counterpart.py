@@ -1,0 +1,235 @@
+"""The GRB counterpart model: jets, instruments, detection probability, joint rates, the
+implied inclination prior and catalogs that need a detected GRB."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import integrate
+
+import jaxsiren as js
+from jaxsiren import config, counterpart, rates
+
+GBM = counterpart.instrument("Fermi-GBM")
+XGIS = counterpart.instrument("THESEUS-XGIS")
+
+
+def test_config_names_match_the_library():
+    assert config.JETS == tuple(counterpart.JETS)
+    assert config.INSTRUMENTS == tuple(counterpart.INSTRUMENTS)
+
+
+def test_profiles():
+    g, p = counterpart.jet("gaussian-gw170817"), counterpart.jet("power-law-salafia2023")
+    assert float(counterpart.profile(g, g.theta_c)) == pytest.approx(math.exp(-0.5), rel=1e-14)
+    # Power law: 1 inside the core, continuous at its edge, (theta/theta_c)^-alpha outside.
+    assert float(counterpart.profile(p, 0.5 * p.theta_c)) == 1.0
+    assert float(counterpart.profile(p, p.theta_c * (1 + 1e-12))) == pytest.approx(1.0, abs=1e-10)
+    assert float(counterpart.profile(p, 3 * p.theta_c)) == pytest.approx(3.0**-4.7, rel=1e-13)
+    # The GW170817 calibration: L(20 deg) is GRB 170817A's luminosity, E_p(20 deg) its 185 keV.
+    ell = float(counterpart.profile(g, math.radians(20.0)))
+    assert g.l_core * ell == pytest.approx(1.6e47, rel=1e-12)
+    assert g.e_peak_kev * ell**g.e_peak_slope == pytest.approx(185.0, rel=1e-12)
+    assert float(counterpart.viewing_angle(-0.5)) == pytest.approx(math.acos(0.5))  # face-off folded
+
+
+@pytest.mark.parametrize("inst", [GBM, XGIS], ids=lambda i: i.name)
+def test_band_fraction_against_scipy(inst):
+    """The k-correction's two Gauss-Legendre integrals against scipy.quad of the same spectrum
+    (48 nodes in ln E over <4 decades of a smooth integrand: 1e-9 is far above its error)."""
+    jet = counterpart.jet("power-law-salafia2023")
+    z, ep = 1.3, 640.0
+    a = jet.alpha_spec
+
+    def n_e(e):
+        return e**a * math.exp(-(2 + a) * e / ep)
+
+    lo, hi = inst.band_kev
+    moment = 0 if inst.flux == "photon" else 1
+    num = integrate.quad(lambda e: e**moment * n_e(e), lo * (1 + z), hi * (1 + z), limit=200)[0]
+    den = integrate.quad(lambda e: e * n_e(e), 1.0, 1e4, limit=200, points=[ep])[0]
+    expect = num / den / (counterpart.KEV_ERG if moment == 0 else 1.0)
+    assert float(counterpart.band_fraction(jet, inst, z, ep)) == pytest.approx(expect, rel=1e-9)
+
+
+def test_detection_probability_limits_and_gradients():
+    g = counterpart.jet("gaussian-gw170817")
+    p = counterpart.jet("power-law-salafia2023")
+    z, dl = 0.3, float(js.luminosity_distance(js.FlatLambdaCDM(67.8, 0.308), 0.3))
+    v = np.cos(np.radians([0.0, 3.0, 6.0, 9.0, 12.0, 40.0, 90.0]))
+    log_flux = np.log(g.l_core) + np.asarray(counterpart.log_peak_flux_per_core_luminosity(g, GBM, z, dl, v))
+    hard = np.asarray(log_flux > np.log(GBM.threshold), float)
+    assert 0 < hard.sum() < hard.size  # both sides of the cut are tested
+    # tau -> 0 is the hard cut, wherever the flux is not within 1e-3 (in ln) of threshold.
+    far = np.abs(log_flux - np.log(GBM.threshold)) > 1e-3
+    soft = counterpart.detection_probability(g, GBM, z, dl, v, tau=1e-6, in_view=False)
+    np.testing.assert_array_equal(np.asarray(soft)[far], hard[far])
+    # A luminosity function: P(L_c > L_needed) = min(1, (L_needed / L_*)^(1 - A)).
+    need = GBM.threshold / np.asarray(counterpart.peak_flux_per_core_luminosity(p, GBM, z, dl, v))
+    expect = np.minimum(1.0, (need / p.l_core) ** (1 - 3.2)) * GBM.efficiency
+    got = counterpart.detection_probability(p, GBM, z, dl, v)
+    np.testing.assert_allclose(np.asarray(got), expect, rtol=1e-12)
+
+    # Gradients in z, d_L, v and the jet's parameters against central differences. The
+    # function is smooth at these points (the LF kink at L_needed = L_* is avoided: 9 deg
+    # is far in the wings); steps 1e-6 relative give truncation ~1e-12 and round-off
+    # ~1e-10 relative, so 1e-6 is a safe tolerance.
+    @jax.jit
+    def f(x, jet):
+        zz, dd, vv, tc, lc = x
+        j = counterpart.Jet(jet.profile, tc, lc, jet.alpha_l, jet.lf_slope, jet.e_peak_kev,
+                            jet.e_peak_slope, jet.alpha_spec)  # fmt: skip
+        return counterpart.detection_probability(j, GBM, zz, dd, vv, tau=0.3)
+
+    for jet, angle in ((g, 8.0), (p, 9.0)):
+        x0 = jnp.array([z, dl, math.cos(math.radians(angle)), jet.theta_c, jet.l_core])
+        grad = np.asarray(jax.grad(f)(x0, jet))
+        assert np.all(np.isfinite(grad)) and np.any(grad != 0)
+        for i in range(5):
+            h = 1e-6 * abs(float(x0[i]))
+            e = jnp.zeros(5).at[i].set(h)
+            fd = (float(f(x0 + e, jet)) - float(f(x0 - e, jet))) / (2 * h)
+            assert grad[i] == pytest.approx(fd, rel=1e-6, abs=1e-12 * abs(float(f(x0, jet))) / h)
+    # No NaN on axis (v = 1) or edge-on (v = 0): the arccos guard.
+    for vv in (1.0, 0.0):
+        x0 = jnp.array([z, dl, vv, g.theta_c, g.l_core])
+        assert np.all(np.isfinite(np.asarray(jax.grad(f)(x0, g))))
+
+
+def test_bad_inputs_name_the_parameter():
+    with pytest.raises(ValueError, match="theta_c"):
+        counterpart.Jet("gaussian", -0.1, 1e51)
+    with pytest.raises(ValueError, match="profile"):
+        counterpart.Jet("top_hat", 0.1, 1e51)
+    with pytest.raises(ValueError, match="unknown instrument"):
+        counterpart.instrument("INTEGRAL")
+    with pytest.raises(ValueError, match="band_kev"):
+        counterpart.Instrument("x", (300.0, 50.0), 1.0, "photon", 0.5, 1.0, "")
+    with pytest.raises(ValueError, match="jet and instrument go together"):
+        config.preset("B").replace(jet="gaussian-gw170817")
+    with pytest.raises(ValueError, match='prior "implied" needs'):
+        config.preset("B").replace(prior="implied")
+    with pytest.raises(ValueError, match="nuisance_prior.dl"):
+        config.preset("B").replace(fisher="marginalised", nuisance_prior={"dl": 1.0})
+
+
+def test_snr_is_a_quadratic_in_v(net_etce):
+    """rho^2(v) = A (1+v^2)^2 + B v^2 + G (1+v^2) v exactly: the strain is linear in (1+v^2, v).
+    The reconstruction from three SNRs matches direct SNRs to round-off (1e-10)."""
+    ev = js.SourceParams(*(np.full(5, x) for x in (1.4, 0.249, 3000.0, 1.1, 2.0, 0.4, 0.5, 1000.0, 0.3)))
+    quad = rates.snr_quadratic(ev, net_etce)
+    v = np.array([0.0, 0.13, 0.5, 0.77, 0.999])
+    direct = js.snr(js.SourceParams(*(np.asarray(getattr(ev, f)) for f in ("mc", "eta", "dl", "theta",
+                    "phi", "psi")), v, np.asarray(ev.tc), np.asarray(ev.phic)), net_etce)  # fmt: skip
+    np.testing.assert_allclose(
+        np.asarray(rates.snr_at(quad, jnp.asarray(v)))[0], np.asarray(direct), rtol=1e-10
+    )
+
+
+def test_bns_rate_against_scipy(cosmo):
+    """The all-sky rate's trapezoid (4001 points) against scipy.quad of the same integrand."""
+    pop = js.Population(z_max=3.0)
+    norm = float(js.population.merger_rate(cosmo, pop, 0.0))
+    density = jax.jit(lambda z: js.population.redshift_density(cosmo, pop, z))
+    f = lambda z: float(density(z)) / norm  # noqa: E731
+    expect = 300.0 * 1e-9 * integrate.quad(f, 0.0, 3.0, limit=200)[0]
+    # Trapezoid error ~ h^2 f''/12 ~ 1e-7 relative at h = 7.5e-4.
+    assert float(rates.bns_rate_per_yr(cosmo, pop, 300.0)) == pytest.approx(expect, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def joint(cosmo, net_etce):
+    return rates.joint_rates(
+        jax.random.key(3), network=net_etce, snr_threshold=12.0, jet=counterpart.jet("power-law-salafia2023"),
+        instrument=GBM, cosmo=cosmo, population=js.Population(), n_sources=1024,
+    )  # fmt: skip
+
+
+def test_joint_rates_are_consistent(joint):
+    d = joint.to_dict()
+    assert 0 < d["joint_rate_per_yr"] <= min(d["gw_rate_per_yr"], d["grb_rate_per_yr"]) * (1 + 1e-12)
+    assert d["gw_rate_per_yr"] < d["bns_rate_per_yr"]
+    assert d["years_to_1pct_H0"] == pytest.approx(d["events_to_1pct_H0"] / d["joint_rate_per_yr"])
+    assert d["years_to_0.5pct_H0"] == pytest.approx(4 * d["years_to_1pct_H0"])
+    # GRB-selected events are near face-on: half within a few core widths.
+    assert 0.5 < d["iota_quantiles_deg"]["0.5"] < 10.0
+    assert d["z_quantiles"]["0.1"] < d["z_quantiles"]["0.5"] < d["z_quantiles"]["0.9"]
+
+
+def test_implied_prior_is_a_usable_prior(joint):
+    prior = joint.prior
+    assert float(prior.cdf[-1]) == pytest.approx(1.0) and float(prior.cdf[0]) == 0.0
+    # Drawn by inverse CDF: the median of many draws is the table's median (1e4 draws: the
+    # median's standard error is ~1% of the distribution's width; 3% tolerance).
+    v = prior.v_from_deviate(jax.random.normal(jax.random.key(0), (10_000,)))
+    median = float(np.interp(0.5, np.asarray(prior.cdf), np.asarray(prior.iota)))
+    assert float(np.median(np.arccos(np.asarray(v)))) == pytest.approx(median, rel=0.03)
+    # In distance_error: finite and positive for face-on-ish events.
+    fim = np.array([[[1e-4, 2e-2], [2e-2, 50.0]]] * 3)
+    err = js.distance_error(fim, np.full(3, 3000.0), np.array([1.0, 0.998, 0.99]), prior)
+    assert np.all(np.isfinite(np.asarray(err.sigma))) and np.all(np.asarray(err.sigma) > 0)
+
+
+def test_tabulated_prior_reproduces_the_jet_prior():
+    """A `TabulatedPrior` of the Gaussian jet profile gives the same d_L errors as `JetPrior`
+    (the table's linear interpolation of ln p on 2049 nodes: errors below 1e-5)."""
+    s = 0.08
+    iota = np.linspace(0.0, np.pi / 2, 2049)
+    table = js.TabulatedPrior.from_density(iota, np.exp(-0.5 * (iota / s) ** 2))
+    fim = np.array([[[1e-4, 2e-2], [2e-2, 50.0]], [[4e-5, 5e-3], [5e-3, 8.0]]])
+    dl, v = np.array([3000.0, 6000.0]), np.array([0.997, 0.99])
+    a = js.distance_error(fim, dl, v, table)
+    b = js.distance_error(fim, dl, v, js.JetPrior(s))
+    np.testing.assert_allclose(np.asarray(a.sigma), np.asarray(b.sigma), rtol=1e-5)
+
+
+def test_catalog_needs_a_grb_and_records_the_fisher(cosmo, net_etce, joint):
+    jet = counterpart.jet("power-law-salafia2023")
+    cat = js.simulate_catalog(
+        jax.random.key(5), network=net_etce, population=js.Population(), prior=joint.prior,
+        inclination=js.FlatPrior(), cosmo=cosmo, snr_threshold=12.0, n_events=4, counterpart=(jet, GBM),
+        nuisance_prior={"theta": 0.0, "phi": 0.0},
+    )  # fmt: skip
+    assert cat.metadata["counterpart"] == ["power_law", "Fermi-GBM"]
+    assert cat.metadata["fisher"] == "marginalised"
+    assert np.all(cat.snr > 12.0)
+    p = np.asarray(counterpart.detection_probability(jet, GBM, cat.z, cat.dl, cat.v))
+    assert np.all(p > 0)
+    # Kept ones are rare: the acceptance is ~ the joint fraction (~2e-4), far below GW's.
+    assert cat.acceptance_rate < 0.01
+    # The recorded block is the marginalised one (sky known), below the paper's block.
+    ev = js.SourceParams(
+        *(getattr(cat, f) for f in ("mc", "eta", "dl", "theta", "phi", "psi", "v", "tc", "phic"))
+    )
+    full = js.fisher_matrix(ev, net_etce, js.PARAMETER_NAMES)
+    m = js.marginal_fisher(full, js.PARAMETER_NAMES, prior={"theta": 0.0, "phi": 0.0})
+    np.testing.assert_allclose(cat.fisher, np.asarray(m.fim), rtol=1e-12)
+    assert np.all(cat.fisher[:, 0, 0] <= np.asarray(js.fisher_matrix(ev, net_etce))[:, 0, 0] * (1 + 1e-12))
+
+
+def test_rates_cli_json(capsys, joint):
+    """`jaxsiren rates --json` prints the documented keys; bad input is one clear error."""
+    import json
+
+    from jaxsiren import cli
+
+    argv = [
+        "--no-compile-cache",
+        "rates",
+        "--network",
+        "ET+CE",
+        "--instrument",
+        "Fermi-GBM",
+        "--n-sources",
+        "512",
+        "--json",
+    ]
+    assert cli.main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("joint_rate_per_yr", "years_to_1pct_H0", "z_quantiles", "iota_quantiles_deg"):
+        assert key in out
+    assert out["joint_rate_per_yr"] > 0 and out["years_to_1pct_H0"] > 0
+    assert cli.main(["--no-compile-cache", "rates", "--instrument", "INTEGRAL"]) == 2
+    assert "instrument must be one of" in capsys.readouterr().err
