@@ -17,7 +17,6 @@ Every preset names its source. Where the sources we could read give no number, t
 value is marked as our assumption; see the research note ``counterparts_and_sites.md``.
 """
 
-import dataclasses
 import math
 
 import equinox as eqx
@@ -101,22 +100,25 @@ def profile(jet: Jet, theta_v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
     return jnp.exp(log_profile(jet, theta_v))
 
 
-@dataclasses.dataclass(frozen=True)
-class Instrument:
-    """A gamma-ray monitor: trigger band, peak-flux threshold, sky fraction and duty cycle."""
+class Instrument(eqx.Module):
+    """A gamma-ray monitor: trigger band, peak-flux threshold, sky fraction and duty cycle.
 
-    name: str
-    band_kev: tuple[float, float]
-    threshold: float
+    All fields are static (structure, not knobs): an instrument in a `Design` is part of
+    the compiled program, and `jax.grad` over a design sees no leaves here.
+    """
+
+    name: str = eqx.field(static=True)
+    band_kev: tuple[float, float] = eqx.field(static=True)
+    threshold: float = eqx.field(static=True)
     """Peak-flux threshold: ph cm^-2 s^-1 (`flux` "photon") or erg cm^-2 s^-1 ("energy")."""
-    flux: str
-    sky_fraction: float
+    flux: str = eqx.field(static=True)
+    sky_fraction: float = eqx.field(static=True)
     """Field of view / 4 pi."""
-    duty_cycle: float
-    source: str
+    duty_cycle: float = eqx.field(static=True)
+    source: str = eqx.field(static=True)
     """Where each number comes from ([A] abstract, [C] code, assumption), as in the research note."""
 
-    def __post_init__(self):
+    def __check_init__(self):
         lo, hi = self.band_kev
         if not 0 < lo < hi:
             raise ValueError(f"band_kev must be (E1, E2) with 0 < E1 < E2 [keV], got {self.band_kev}")

@@ -44,17 +44,19 @@ from jaxtyping import Array
 
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced
-from jaxsiren.assemble import cosmology_of, network_of, population_of, priors_from
+from jaxsiren.assemble import cosmology_of, counterpart_of, network_of, population_of, priors_from
 from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
+from jaxsiren.counterpart import Instrument, Jet, detection_probability
 from jaxsiren.fisher import fisher_matrix
 from jaxsiren.network import Network
 from jaxsiren.population import draw_sources, redshift_table
-from jaxsiren.priors import FaceOnPrior, distance_error, lensing_error
+from jaxsiren.priors import FaceOnPrior, Prior, distance_error, lensing_error
+from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, joint_rates
 from jaxsiren.waveform import SourceParams
 
 DEFAULT_TAU = 1.0
-PRIOR_KINDS = ("face_on", "measured_v", "jet")
+PRIOR_KINDS = ("face_on", "measured_v", "jet", "implied")
 
 
 class Design(eqx.Module):
@@ -76,11 +78,19 @@ class Design(eqx.Module):
     n_events: float | Array
     """Detected events in the catalog (the paper: 1,000)."""
     prior: str = eqx.field(static=True, default="face_on")
-    """"face_on", "measured_v" or "jet" (as `Configuration.prior`)."""
+    """"face_on", "measured_v", "jet" (as `Configuration.prior`) or "implied" (then
+    `analysis_prior` is the prior, e.g. ``joint_rates(...).prior``)."""
+    counterpart: tuple[Jet, Instrument] | None = None
+    """(jet, instrument): sources are isotropic and weighted by their GRB's detection
+    probability as well (the jet's parameters are leaves, so gradients reach them)."""
+    analysis_prior: Prior | None = None
+    """The analysis prior when `prior` is "implied" (held as given: not recomputed per design)."""
 
     def __check_init__(self):
         if self.prior not in PRIOR_KINDS:
             raise ValueError(f"prior must be one of {PRIOR_KINDS}, got {self.prior!r}")
+        if (self.prior == "implied") != (self.analysis_prior is not None):
+            raise ValueError('prior "implied" and analysis_prior go together: give both or neither')
         check_range("sigma_v", self.sigma_v, 0.0, 1.0, lo_open=True)
         check_range("sigma_iota [rad]", self.sigma_iota, 0.0, np.pi / 2, lo_open=True)
         check_range("snr_threshold", self.snr_threshold, 0.0, np.inf, lo_open=True, hi_open=True)
@@ -88,14 +98,26 @@ class Design(eqx.Module):
 
     @classmethod
     def from_config(cls, cfg: Configuration, **grid) -> "Design":
-        """The design of a configuration (its network, prior widths, threshold, catalog size)."""
+        """The design of a configuration (its network, prior widths, threshold, catalog size,
+        counterpart; prior "implied" is computed once here by `joint_rates`)."""
+        net = network_of(cfg, **grid)
+        pair = counterpart_of(cfg)
+        implied = None
+        if cfg.prior == "implied":
+            implied = joint_rates(
+                jax.random.fold_in(jax.random.key(cfg.seed), 7), network=net, snr_threshold=cfg.threshold,
+                jet=pair[0], instrument=pair[1], cosmo=cosmology_of(cfg), population=population_of(cfg),
+                local_rate=cfg.local_rate, n_sources=IMPLIED_PRIOR_SOURCES,
+            ).prior  # fmt: skip
         return cls(
-            network=network_of(cfg, **grid),
+            network=net,
             sigma_v=float(cfg.sigma_v),
             sigma_iota=float(cfg.jet_width),
             snr_threshold=float(cfg.threshold),
             n_events=float(cfg.n_events),
             prior=cfg.prior,
+            counterpart=pair,
+            analysis_prior=implied,
         )
 
 
@@ -143,8 +165,18 @@ def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSamp
 
 def inclination_of(design: Design, xi):
     """v of each source from its deviate under the design's drawn prior (`Prior.v_from_deviate`):
-    1 - sigma_v |xi| clipped to [0, 1] (face-on population) or |cos(sigma_iota xi)| (jet)."""
+    1 - sigma_v |xi| clipped to [0, 1] (face-on population) or |cos(sigma_iota xi)| (jet);
+    with a counterpart model, isotropic: v = Phi(xi), uniform on [0, 1]."""
+    if design.counterpart is not None:
+        return ndtr(xi)
     return priors_from(design.prior, design.sigma_v, design.sigma_iota)[1].v_from_deviate(xi)
+
+
+def analysis_prior_of(design: Design) -> Prior:
+    """The prior the design's events are analysed with."""
+    if design.analysis_prior is not None:
+        return design.analysis_prior
+    return priors_from(design.prior, design.sigma_v, design.sigma_iota)[0]
 
 
 class Forecast(eqx.Module):
@@ -193,7 +225,10 @@ def forecast_terms(design: Design, sample: PopulationSample, tau=DEFAULT_TAU, ch
     g_dd = jnp.maximum(fim[:, 0, 0], 1e-300)
     snr = ev.dl * jnp.sqrt(g_dd)
     weight = ndtr((snr - design.snr_threshold) / tau)
-    analysis = priors_from(design.prior, design.sigma_v, design.sigma_iota)[0]
+    if design.counterpart is not None:
+        # GW and GRB both detected (the GRB's smooth probability, in view included).
+        weight = weight * detection_probability(*design.counterpart, sample.z, ev.dl, v)
+    analysis = analysis_prior_of(design)
     err = distance_error(fim, ev.dl, v, analysis, chunk_size=chunk_size)
     sigma_tot = jnp.sqrt(err.sigma**2 + sample.sigma_lens**2)
     return EventTerms(snr=snr, weight=weight, sigma_inst=err.sigma, sigma_tot=sigma_tot, fisher_dl_v=fim)

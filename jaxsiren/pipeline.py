@@ -36,7 +36,7 @@ from jaxsiren.inference import (
 from jaxsiren.network import network
 from jaxsiren.population import redshift_table
 from jaxsiren.priors import FaceOnPrior, FlatPrior, distance_error, lensing_error
-from jaxsiren.rates import JointRates, joint_rates
+from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, JointRates, joint_rates
 from jaxsiren.waveform import SourceParams
 
 # GW170817-like masses of the paper's Fig. sigma_vs_v: source-frame chirp mass 1.188 Msun,
@@ -110,10 +110,6 @@ PAPER = {
     "C": {"acceptance_rate": 0.357, "snr_mean": 13.08, "snr_std": 8.53},
     "D": {"acceptance_rate": 0.435, "snr_mean": 13.48, "snr_std": 8.60},
 }
-
-
-IMPLIED_PRIOR_SOURCES = 16_384
-"""Sources behind a configuration's jet-implied inclination prior and its joint rates."""
 
 
 def joint_rates_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES) -> JointRates:

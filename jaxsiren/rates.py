@@ -44,6 +44,8 @@ from jaxsiren.priors import FlatPrior, TabulatedPrior, distance_error, lensing_e
 DEFAULT_LOCAL_RATE = 300.0
 """Local BNS merger rate [Gpc^-3 yr^-1]: the fiducial of Nitz & Dal Canton 2021
 (arXiv:2106.15259), inside the LVK range 10-1700 (as cited by Ronchini et al. 2022)."""
+IMPLIED_PRIOR_SOURCES = 16_384
+"""Sources behind a configuration's jet-implied inclination prior (`pipeline.simulate`, `Design`)."""
 N_IOTA = 513
 """Nodes of the inclination grid on [0, pi/2] (0.18 deg apart: ~12 per core of 2.1 deg)."""
 _SOURCE_BLOCK = 2048

@@ -124,3 +124,36 @@ def test_design_validation():
     with pytest.raises(ValueError, match="n_sources"):
         js.population_sample(cfg, jax.random.key(0), 0)
     assert jnp.asarray(design.sigma_v).dtype == jnp.float64 or isinstance(design.sigma_v, float)
+
+
+def test_counterpart_design_gradients_reach_the_jet(cosmo):
+    """With a jet and an instrument the forecast weights each (isotropic) source by its GRB's
+    detection probability too; d sigma(H0)/d(jet core angle, core luminosity) agrees with
+    central differences (same step and tolerance argument as above), and the GW-only and
+    GRB factors multiply (the detected fraction is the mean of their product)."""
+    from jaxsiren import counterpart
+
+    cfg = js.preset("C").replace(n_events=500)
+    jet = counterpart.Jet("gaussian", 0.3, 3e51)  # wide and bright: many of 128 sources count
+    prior = js.TabulatedPrior.from_density(
+        np.linspace(0, np.pi / 2, 257), np.exp(-0.5 * (np.linspace(0, np.pi / 2, 257) / 0.3) ** 2)
+    )
+    base = js.Design.from_config(cfg, **GRID)
+    design = dz.Design(
+        base.network, base.sigma_v, base.sigma_iota, base.snr_threshold, base.n_events, "implied",
+        (jet, counterpart.instrument("THESEUS-XGIS")), prior,
+    )  # fmt: skip
+    sample = js.population_sample(cfg, jax.random.key(3), 128)
+    terms = dz.forecast_terms(design, sample)
+    v = dz.inclination_of(design, sample.xi)
+    p_grb = counterpart.detection_probability(*design.counterpart, sample.z, sample.params.dl, v)
+    gw = jax.scipy.special.ndtr(terms.snr - design.snr_threshold)
+    np.testing.assert_allclose(np.asarray(terms.weight), np.asarray(gw * p_grb), rtol=1e-12)
+    fn = lambda d: js.forecast(d, sample).sigma_H0_over_H0  # noqa: E731
+    grad = jax.grad(fn)(design)
+    for get in (lambda d: d.counterpart[0].theta_c, lambda d: d.counterpart[0].l_core):
+        x = float(get(design))
+        h = 1e-5 * abs(x)
+        fd = float(fn(eqx.tree_at(get, design, x + h)) - fn(eqx.tree_at(get, design, x - h))) / (2 * h)
+        assert float(get(grad)) == pytest.approx(fd, rel=1e-4)
+        assert float(get(grad)) != 0.0
