@@ -18,6 +18,9 @@ Estimator (fixed-sample Monte Carlo, reparameterised). The sources are drawn onc
   `distance_error` (truncated posterior, the catalog's) and lensing in quadrature;
 * smooth selection: a detection weight $w_i = \Phi((\rho_i - \rho_{th})/\tau)$, the normal
   CDF, whose tau -> 0 limit is the catalog's hard cut $\rho_i > \rho_{th}$;
+* with a counterpart model (`Design.counterpart` = (jet, instrument)) the sources are
+  isotropic, $v_i = \Phi(\xi_i)$, and $w_i$ is multiplied by the GRB's detection
+  probability (`counterpart.detection_probability`, smooth), so gradients reach the jet;
 * the expected cosmology Fisher of a catalog of N detected events,
   $F = N \sum_i w_i J_i J_i^T/\sigma_{tot,i}^2 / \sum_i w_i$ with $J_i = \partial d_L(z_i)/
   \partial(H_0, \Omega_m)$ at the fiducial cosmology.
