@@ -8,6 +8,8 @@ name the configuration field they came from.
 import dataclasses
 import math
 
+import jax
+
 from jaxsiren.config import Configuration, NetworkSpec
 from jaxsiren.cosmology import FlatLambdaCDM
 from jaxsiren.counterpart import Instrument, Jet, instrument, jet
@@ -16,6 +18,7 @@ from jaxsiren.network import Network, network
 from jaxsiren.population import SFR_MODELS, FiducialSFR, Population
 from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior
 from jaxsiren.psd import load_noise_curve, noise_curve
+from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, JointRates, joint_rates
 
 
 def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
@@ -54,6 +57,26 @@ def counterpart_of(cfg: Configuration) -> tuple[Jet, Instrument] | None:
     if cfg.jet is None:
         return None
     return jet(cfg.jet), instrument(cfg.instrument)
+
+
+def joint_rates_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES, **grid) -> JointRates:
+    """Joint GW + GRB rates of a configuration with `jet` and `instrument` (seeded by
+    ``cfg.seed``); its ``.prior`` is the configuration's prior "implied"."""
+    pair = counterpart_of(cfg)
+    if pair is None:
+        raise ValueError(f"configuration {cfg.name!r} has no jet and instrument")
+    return joint_rates(
+        jax.random.fold_in(jax.random.key(cfg.seed), 7),
+        network=network_of(cfg, **grid),
+        snr_threshold=cfg.threshold,
+        jet=pair[0],
+        instrument=pair[1],
+        cosmo=cosmology_of(cfg),
+        population=population_of(cfg),
+        local_rate=cfg.local_rate,
+        n_sources=n_sources,
+        jet_name=cfg.jet,
+    )
 
 
 def network_of(cfg: Configuration, **grid) -> Network:

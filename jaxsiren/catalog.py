@@ -27,6 +27,7 @@ from jaxsiren.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, mar
 from jaxsiren.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.population import SOURCE_CHUNK, Population, draw_sources, redshift_table
 from jaxsiren.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
+from jaxsiren.waveform import SourceParams
 
 # Column name (with unit) -> field of Catalog, in file order.
 COLUMNS = {
@@ -110,6 +111,11 @@ class Catalog:
             ],
             -2,
         )
+
+    @property
+    def params(self) -> SourceParams:
+        """The events' source parameters (numpy arrays), for the Fisher and SNR functions."""
+        return SourceParams(**{f: getattr(self, f) for f in SourceParams.__dataclass_fields__})
 
     def snr_stats(self) -> tuple[float, float]:
         """(mean, standard deviation) of the detected SNRs."""

@@ -360,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_rates(args, say):
-    from jaxsiren import pipeline
+    from jaxsiren.assemble import joint_rates_of
     from jaxsiren.config import Configuration
 
     cfg = Configuration(
@@ -369,7 +369,7 @@ def cmd_rates(args, say):
     )  # fmt: skip
     if args.n_sources < 100:
         raise ValueError(f"--n-sources must be >= 100, got {args.n_sources}")
-    res = pipeline.joint_rates_of(cfg, args.n_sources).to_dict()
+    res = joint_rates_of(cfg, args.n_sources).to_dict()
     if args.json:
         print(json.dumps(res, indent=1))
         return

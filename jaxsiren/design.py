@@ -47,7 +47,14 @@ from jaxtyping import Array
 
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced
-from jaxsiren.assemble import cosmology_of, counterpart_of, network_of, population_of, priors_from
+from jaxsiren.assemble import (
+    cosmology_of,
+    counterpart_of,
+    joint_rates_of,
+    network_of,
+    population_of,
+    priors_from,
+)
 from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
 from jaxsiren.counterpart import Instrument, Jet, detection_probability
@@ -55,7 +62,6 @@ from jaxsiren.fisher import fisher_matrix
 from jaxsiren.network import Network
 from jaxsiren.population import draw_sources, redshift_table
 from jaxsiren.priors import FaceOnPrior, Prior, distance_error, lensing_error
-from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, joint_rates
 from jaxsiren.waveform import SourceParams
 
 DEFAULT_TAU = 1.0
@@ -104,14 +110,7 @@ class Design(eqx.Module):
         """The design of a configuration (its network, prior widths, threshold, catalog size,
         counterpart; prior "implied" is computed once here by `joint_rates`)."""
         net = network_of(cfg, **grid)
-        pair = counterpart_of(cfg)
-        implied = None
-        if cfg.prior == "implied":
-            implied = joint_rates(
-                jax.random.fold_in(jax.random.key(cfg.seed), 7), network=net, snr_threshold=cfg.threshold,
-                jet=pair[0], instrument=pair[1], cosmo=cosmology_of(cfg), population=population_of(cfg),
-                local_rate=cfg.local_rate, n_sources=IMPLIED_PRIOR_SOURCES,
-            ).prior  # fmt: skip
+        implied = joint_rates_of(cfg, **grid).prior if cfg.prior == "implied" else None
         return cls(
             network=net,
             sigma_v=float(cfg.sigma_v),
@@ -119,7 +118,7 @@ class Design(eqx.Module):
             snr_threshold=float(cfg.threshold),
             n_events=float(cfg.n_events),
             prior=cfg.prior,
-            counterpart=pair,
+            counterpart=counterpart_of(cfg),
             analysis_prior=implied,
         )
 

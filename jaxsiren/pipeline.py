@@ -11,7 +11,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from jaxsiren.assemble import cosmology_of, counterpart_of, network_of, population_of, priors_of
+from jaxsiren.assemble import (
+    cosmology_of,
+    counterpart_of,
+    joint_rates_of,
+    network_of,
+    population_of,
+    priors_of,
+)
 from jaxsiren.catalog import Catalog, simulate_catalog
 from jaxsiren.config import Configuration
 from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
@@ -36,7 +43,6 @@ from jaxsiren.inference import (
 from jaxsiren.network import network
 from jaxsiren.population import redshift_table
 from jaxsiren.priors import FaceOnPrior, FlatPrior, distance_error, lensing_error
-from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, JointRates, joint_rates
 from jaxsiren.waveform import SourceParams
 
 # GW170817-like masses of the paper's Fig. sigma_vs_v: source-frame chirp mass 1.188 Msun,
@@ -110,25 +116,6 @@ PAPER = {
     "C": {"acceptance_rate": 0.357, "snr_mean": 13.08, "snr_std": 8.53},
     "D": {"acceptance_rate": 0.435, "snr_mean": 13.48, "snr_std": 8.60},
 }
-
-
-def joint_rates_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES) -> JointRates:
-    """Joint GW + GRB rates of a configuration with `jet` and `instrument` (seeded by ``cfg.seed``)."""
-    pair = counterpart_of(cfg)
-    if pair is None:
-        raise ValueError(f"configuration {cfg.name!r} has no jet and instrument")
-    return joint_rates(
-        jax.random.fold_in(jax.random.key(cfg.seed), 7),
-        network=network_of(cfg),
-        snr_threshold=cfg.threshold,
-        jet=pair[0],
-        instrument=pair[1],
-        cosmo=cosmology_of(cfg),
-        population=population_of(cfg),
-        local_rate=cfg.local_rate,
-        n_sources=n_sources,
-        jet_name=cfg.jet,
-    )
 
 
 def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Catalog:
@@ -277,7 +264,7 @@ def marginalised_comparison(cat: Catalog, cfg: Configuration) -> dict:
     `MARGINALISATIONS` (the same events and prior; only the Fisher changes)."""
     net, cosmo = network_of(cfg), cosmology_of(cfg)
     analysis = priors_of(cfg)[0]
-    ev = SourceParams(**{f: jnp.asarray(getattr(cat, f)) for f in SourceParams.__dataclass_fields__})
+    ev = jax.tree.map(jnp.asarray, cat.params)
     full = fisher_matrix(ev, net, ALL_PARAMETERS)
     out = {}
     for label, nuisance in MARGINALISATIONS.items():

@@ -178,12 +178,18 @@ class RedshiftTable(eqx.Module):
     cdf: Array
 
 
+def table_from_density(z, density) -> tuple[RedshiftTable, Array]:
+    """The normalised table of an unnormalised density on the grid `z` (trapezoid), and
+    the normalisation (the trapezoid integral of `density`)."""
+    z, density = jnp.asarray(z), jnp.asarray(density)
+    cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (density[1:] + density[:-1]) * jnp.diff(z))])
+    return RedshiftTable(z=z, pdf=density / cum[-1], cdf=cum / cum[-1]), cum[-1]
+
+
 def redshift_table(cosmo: Cosmology, pop: Population, n: int = N_Z_GRID) -> RedshiftTable:
     """Normalised P(z) on (0, z_max) (trapezoid on n points) and its cumulative distribution."""
     z = jnp.linspace(0.0, pop.z_max, n)
-    rz = redshift_density(cosmo, pop, z)
-    cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (rz[1:] + rz[:-1]) * jnp.diff(z))])
-    return RedshiftTable(z=z, pdf=rz / cum[-1], cdf=cum / cum[-1])
+    return table_from_density(z, redshift_density(cosmo, pop, z))[0]
 
 
 def source_frame_chirp_mass(m1, m2):

@@ -38,6 +38,7 @@ from jaxsiren.population import (
     merger_rate,
     redshift_density,
     redshift_table,
+    table_from_density,
 )
 from jaxsiren.priors import FlatPrior, TabulatedPrior, distance_error, lensing_error, total_error
 
@@ -145,20 +146,26 @@ prior's floor), so without the tilt the information per event converges slowly."
 
 def _tilted_table(table: RedshiftTable) -> tuple[RedshiftTable, float]:
     """The redshift table of q(z) = p(z)/(z + Z_TILT)/norm and norm."""
-    z = np.asarray(table.z)
-    pdf = np.asarray(table.pdf) / (z + Z_TILT)
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(z))])
-    norm = float(cum[-1])
-    return RedshiftTable(z=jnp.asarray(z), pdf=jnp.asarray(pdf / norm), cdf=jnp.asarray(cum / norm)), norm
+    proposal, norm = table_from_density(table.z, table.pdf / (table.z + Z_TILT))
+    return proposal, float(norm)
 
 
 @functools.partial(jax.jit, static_argnames=("inst",))
-def _grid_weights(quad, z, dl, iota, jet: Jet, inst: Instrument, threshold, flux_tau):
-    """(P_GW, P_GRB) of each source at each node iota_j, (n_sources, n_iota); GRB not x in-view."""
+def _block_sums(quad, z, dl, r, key, iota, w, jet: Jet, inst: Instrument, threshold, flux_tau):
+    """One block of sources on the inclination grid, reduced on the device.
+
+    Returns per source the isotropic averages of P_GW, P_GRB (not x in-view) and P_GW P_GRB,
+    per node the importance-weighted sum of P_GW P_GRB, and per source one node drawn
+    from its joint-detection weights (-1 where it has none). Padded sources carry r = 0.
+    """
     v = jnp.cos(iota)
     p_gw = (snr_at(quad, v) > threshold).astype(float)
     p_grb = detection_probability(jet, inst, z[:, None], dl[:, None], v, tau=flux_tau, in_view=False)
-    return p_gw, p_grb
+    q = w * p_gw * p_grb
+    logits = jnp.where(q > 0, jnp.log(jnp.where(q > 0, q, 1.0)), -jnp.inf)
+    choice = jnp.where(jnp.any(q > 0, -1), jax.random.categorical(key, logits, axis=-1), -1)
+    both = jnp.sum(r[:, None] * p_gw * p_grb, 0)
+    return jnp.sum(w * p_gw, -1), jnp.sum(w * p_grb, -1), jnp.sum(q, -1), both, choice
 
 
 def joint_rates(
@@ -195,23 +202,19 @@ def joint_rates(
     trap = np.full(N_IOTA, float(iota[1] - iota[0]))
     trap[[0, -1]] *= 0.5
     w = jnp.asarray(trap) * jnp.sin(iota)  # isotropic density on [0, pi/2], integrates to 1
+    # Blocks of sources bound the (block, N_IOTA) grids in memory; one compiled program.
     pad = -n_sources % _SOURCE_BLOCK
     padded = [np.concatenate([x, np.repeat(x[-1:], pad)]) for x in (*quad, z, params.dl)]
-    gw, grb, joint, both, choice = [], [], [], 0.0, []
+    padded.append(np.concatenate([r, np.zeros(pad)]))
+    blocks = []
     for lo in range(0, n_sources, _SOURCE_BLOCK):
-        a, b, g, zb, dlb = (jnp.asarray(x[lo : lo + _SOURCE_BLOCK]) for x in padded)
-        p_gw, p_grb = _grid_weights((a, b, g), zb, dlb, iota, jet, instrument, snr_threshold, flux_tau)
-        n = min(_SOURCE_BLOCK, n_sources - lo)
-        p_gw, p_grb = p_gw[:n], p_grb[:n]
-        q = w * p_gw * p_grb
-        rb = jnp.asarray(r[lo : lo + n])[:, None]
-        gw.append(np.asarray(jnp.sum(w * p_gw, -1)))
-        grb.append(np.asarray(jnp.sum(w * p_grb, -1)))
-        joint.append(np.asarray(jnp.sum(q, -1)))
-        both = both + np.asarray(jnp.sum(rb * p_gw * p_grb, 0))
-        logits = jnp.where(q > 0, jnp.log(jnp.where(q > 0, q, 1.0)), -jnp.inf)
-        choice.append(np.asarray(jax.random.categorical(jax.random.fold_in(key_iota, lo), logits, axis=-1)))
-    w_src = np.concatenate(joint) * r  # joint-detection weight of each source, importance-weighted
+        a, b, g, zb, dlb, rb = (x[lo : lo + _SOURCE_BLOCK] for x in padded)
+        key_b = jax.random.fold_in(key_iota, lo)
+        out = _block_sums((a, b, g), zb, dlb, rb, key_b, iota, w, jet, instrument, snr_threshold, flux_tau)
+        blocks.append(jax.tree.map(np.asarray, out))
+    gw, grb, joint, _, choice = (np.concatenate([blk[k] for blk in blocks])[:n_sources] for k in range(5))
+    both = sum(blk[3] for blk in blocks)
+    w_src = joint * r  # joint-detection weight of each source, importance-weighted
     rate = float(bns_rate_per_yr(cosmo, population, local_rate))
     eff = instrument.efficiency
     iota_np = np.asarray(iota)
@@ -222,12 +225,11 @@ def joint_rates(
             f"{instrument.threshold}); raise n_sources or check the jet and instrument"
         )
     prior = TabulatedPrior.from_density(iota_np, density)
-    cdf = np.cumsum(density) / density.sum()
     z_order = np.argsort(z)
     z_cdf = np.cumsum(w_src[z_order]) / w_src.sum()
     # sigma(H0) per joint event: one inclination per jointly detectable source.
     hit = w_src > 0
-    v_hit = np.cos(iota_np[np.concatenate(choice)[hit]])
+    v_hit = np.cos(iota_np[choice[hit]])
     ev = jax.tree.map(lambda x: x[hit], params)
     ev = dataclasses.replace(ev, v=v_hit)
     fim = fisher_matrix(ev, network)
@@ -242,12 +244,12 @@ def joint_rates(
         instrument=instrument.name,
         local_rate=float(local_rate),
         bns_rate_per_yr=rate,
-        gw_rate_per_yr=rate * float(np.mean(np.concatenate(gw) * r)),
-        grb_rate_per_yr=rate * eff * float(np.mean(np.concatenate(grb) * r)),
+        gw_rate_per_yr=rate * float(np.mean(gw * r)),
+        grb_rate_per_yr=rate * eff * float(np.mean(grb * r)),
         joint_rate_per_yr=rate * eff * float(np.mean(w_src)),
         z_quantiles={f"{q:g}": float(np.interp(q, z_cdf, z[z_order])) for q in (0.1, 0.5, 0.9)},
         iota_quantiles_deg={
-            f"{q:g}": float(np.degrees(np.interp(q, cdf, iota_np))) for q in (0.5, 0.9, 0.99)
+            f"{q:g}": float(np.degrees(np.interp(q, prior.cdf, prior.iota))) for q in (0.5, 0.9, 0.99)
         },
         sigma_h0_over_h0_one_event=sigma_h0,
         prior=prior,

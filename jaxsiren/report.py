@@ -21,7 +21,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxsiren import pipeline, plotting
+from jaxsiren import assemble, pipeline, plotting
 from jaxsiren._io import atomic_write
 from jaxsiren.catalog import write_catalog
 from jaxsiren.config import preset
@@ -277,7 +277,7 @@ def reproduce(
             )
             counterparts["rates"].append(
                 store(f"rates_{net_name}_{jet_name}_{inst}",
-                      lambda cfg=cfg: pipeline.joint_rates_of(cfg, st.rate_sources).to_dict())
+                      lambda cfg=cfg: assemble.joint_rates_of(cfg, st.rate_sources).to_dict())
             )  # fmt: skip
         for name in JET_CATALOGS:
             cat = store(f"catalog_{name}", lambda name=name: pipeline.simulate(cfg_of(name)))

@@ -203,6 +203,7 @@ def test_catalog_needs_a_grb_and_records_the_fisher(cosmo, net_etce, joint):
     ev = js.SourceParams(
         *(getattr(cat, f) for f in ("mc", "eta", "dl", "theta", "phi", "psi", "v", "tc", "phic"))
     )
+    assert all(np.array_equal(getattr(cat.params, f), getattr(ev, f)) for f in ("dl", "v", "phic"))
     full = js.fisher_matrix(ev, net_etce, js.PARAMETER_NAMES)
     m = js.marginal_fisher(full, js.PARAMETER_NAMES, prior={"theta": 0.0, "phi": 0.0})
     np.testing.assert_allclose(cat.fisher, np.asarray(m.fim), rtol=1e-12)
