@@ -163,7 +163,7 @@ def simulate_catalog(
     `counterpart` = (jet, instrument): a source is kept only if its GRB is also detected,
     a Bernoulli draw with `detection_probability` (in view included) per source; draw
     the true v isotropically (`inclination=FlatPrior()`) and analyse with the prior the
-    jet implies (`jaxsiren.rates.implied_prior`). `nuisance_prior`: None is the paper's
+    jet implies (`joint_rates(...).prior`). `nuisance_prior`: None is the paper's
     Fisher ((d_L, v), every other parameter known); a dict marginalises the full 9x9
     Fisher onto (d_L, v) with those Gaussian prior widths (`marginal_fisher`; 0 = known,
     absent or inf = free). The metadata records both.

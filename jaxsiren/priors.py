@@ -142,7 +142,7 @@ class TabulatedPrior(Prior):
     """A prior on the inclination given as a density in iota on [0, pi/2] (face-off folded).
 
     Made for priors computed rather than assumed, e.g. the inclinations of the events a
-    jet model and an instrument detect (`jaxsiren.rates.implied_prior`). `density` is
+    jet model and an instrument detect (`jaxsiren.joint_rates(...).prior`). `density` is
     p(iota) on the increasing grid `iota` [rad] (any normalisation, >= 0, the sin(iota) of
     isotropy included); between nodes ln p is interpolated linearly. Drawn by inverse CDF
     of a normal deviate, so a catalog or a forecast can use it like the Gaussian priors.
