@@ -9,6 +9,13 @@ input, not a new program; only structure (shapes, static fields) recompiles.
 
 Inside a user's own `jit`/`grad` (any input a tracer) the same chunk program is traced
 into the caller's computation with `lax.map` instead, so gradients flow through it.
+
+Devices. The event axis is split over a one-axis mesh ("events") of every device JAX
+sees (`event_mesh`; `devices=` on the entry points picks others). Each device runs the
+same chunk program on its own contiguous block of events under `jax.shard_map`, so a
+result does not depend on how many devices computed it. On one device nothing changes.
+Under `jax.distributed` the mesh spans every process's devices: each process computes its
+share and the results are gathered to every process (`jaxsiren.distributed`).
 """
 
 import functools
@@ -17,8 +24,14 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from jaxsiren._checks import is_concrete
+
+EVENT_AXIS = "events"
+"""Name of the mesh axis the event batch is sharded over."""
 
 
 def as_traced(tree):
@@ -78,15 +91,54 @@ def chunk_length(n: int, chunk_size: int) -> int:
     return int(min(chunk_size, max(MIN_CHUNK, 1 << (n - 1).bit_length())))
 
 
-def to_device(x):
+def event_mesh(devices=None) -> Mesh | None:
+    """The one-axis ("events") mesh to shard an event batch over, or None for one device.
+
+    `devices`: None (every device JAX sees: the local ones, or under `jax.distributed`
+    every process's), an int n (the first n of them), a sequence of `jax.Device`, or a
+    one-axis `jax.sharding.Mesh`.
+    """
+    if isinstance(devices, Mesh):
+        if devices.devices.ndim != 1:
+            raise ValueError(
+                f"devices: a mesh must have one axis (the events), got axes {devices.axis_names}"
+            )
+        mesh = devices
+    else:
+        available = jax.devices()
+        if devices is None:
+            chosen = available
+        elif isinstance(devices, int | np.integer) and not isinstance(devices, bool):
+            if not 1 <= devices <= len(available):
+                raise ValueError(
+                    f"devices must be in [1, {len(available)}] (the devices JAX sees), got {devices}"
+                )
+            chosen = available[: int(devices)]
+        else:
+            chosen = list(devices)
+            if not chosen or not all(isinstance(d, jax.Device) for d in chosen):
+                raise ValueError("devices must be None, an int, a non-empty sequence of jax.Device or a Mesh")
+        mesh = Mesh(np.array(chosen), (EVENT_AXIS,))
+    return None if mesh.size == 1 and jax.process_count() == 1 else mesh
+
+
+def to_device(x, mesh: Mesh | None = None):
     """A host (numpy) result as a jax Array, without compiling anything; tracers pass through.
 
-    (``jnp.asarray`` of a numpy array compiles a small copy program per new shape.)
+    With a mesh of one process, an array whose leading axis divides the device count is
+    sharded over it (``x.sharding`` spans the devices) until the caller gathers it; other
+    arrays, and every array under `jax.distributed` (already gathered to each process),
+    go to the default device. (``jnp.asarray`` of a numpy array compiles a small copy
+    program per new shape; this compiles nothing.)
     """
-    return jax.device_put(x) if isinstance(x, np.ndarray) else x
+    if not isinstance(x, np.ndarray):
+        return x
+    if mesh is not None and mesh.is_multi_process is False and x.ndim and x.shape[0] % mesh.size == 0:
+        return jax.device_put(x, NamedSharding(mesh, P(mesh.axis_names[0])))
+    return jax.device_put(x)
 
 
-def map_chunks(program, batch, shared, chunk_size: int):
+def map_chunks(program, batch, shared, chunk_size: int, mesh: Mesh | None = None):
     """``program(chunk, shared)`` over the leading axis of `batch`, in chunks of `chunk_size`.
 
     `program` maps a pytree of arrays with leading axis `chunk_size` (and the `shared`
@@ -100,11 +152,17 @@ def map_chunks(program, batch, shared, chunk_size: int):
     pipeline); the result is gathered into host (numpy) arrays. Traced inputs: the chunks
     run under `lax.map` inside the caller's trace (each chunk `jax.checkpoint`-ed) and the
     result is traced.
+
+    `mesh` (from `event_mesh`): the batch is padded to ``devices * chunks * chunk``
+    events and device d owns the contiguous block d; in both branches each device runs
+    the same chunk program on chunks of the same length as on one device.
     """
     leaves = jax.tree.leaves(batch)
     n = int(leaves[0].shape[0])
     if n == 0:
         raise ValueError("the event batch is empty")
+    if mesh is not None:
+        return _map_chunks_sharded(program, batch, as_traced(shared), chunk_size, mesh, n)
     chunk = chunk_length(n, chunk_size)
     n_chunks = -(-n // chunk)
     pad = n_chunks * chunk - n
@@ -127,6 +185,81 @@ def map_chunks(program, batch, shared, chunk_size: int):
     # (thousands of complex strain values per event), so memory stays bounded.
     out = jax.lax.map(jax.checkpoint(lambda c: program(c, shared)), stacked)
     return jax.tree.map(lambda x: x.reshape(n_chunks * chunk, *x.shape[2:])[:n], out)
+
+
+def _pad_to(x, total, xp):
+    n = x.shape[0]
+    return xp.concatenate([x, xp.repeat(x[-1:], total - n, axis=0)]) if total > n else xp.asarray(x)
+
+
+def _map_chunks_sharded(program, batch, shared, chunk_size, mesh, n):
+    n_dev = mesh.size
+    # The chunk length of one device, whatever the device count: the same program on the
+    # same chunk shapes, so the numbers do not depend on how many devices computed them.
+    chunk = chunk_length(n, chunk_size)
+    per_dev = -(-n // (n_dev * chunk))  # chunks per device
+    total = n_dev * per_dev * chunk
+    if all_concrete((batch, shared)):
+        # (device, chunk index, event in chunk, ...): step i computes chunk i of every device.
+        host = jax.tree.map(
+            lambda x: _pad_to(np.asarray(x), total, np).reshape(n_dev, per_dev, chunk, *x.shape[1:]), batch
+        )
+        sharding = NamedSharding(mesh, P(mesh.axis_names[0]))
+        compiled = _sharded(program, mesh, False)
+        steps = []
+        for i in range(per_dev):
+            step = jax.tree.map(
+                lambda x, i=i: _global(x[:, i].reshape(n_dev * chunk, *x.shape[3:]), sharding), host
+            )
+            steps.append(compiled(step, shared))
+        # Back to (device, chunk index, ...) order, i.e. the events' own order.
+        out = jax.tree.map(
+            lambda *xs: np.stack([_gathered(x).reshape(n_dev, chunk, *x.shape[1:]) for x in xs], axis=1),
+            *steps,
+        )
+        return jax.tree.map(lambda x: x.reshape(total, *x.shape[3:])[:n], out)
+    padded = jax.tree.map(lambda x: _pad_to(x, total, jnp), batch)
+    out = _sharded(program, mesh, True, chunk)(padded, shared)
+    return jax.tree.map(lambda x: x[:n], out)
+
+
+def _global(x: np.ndarray, sharding: NamedSharding):
+    """A host array (the same on every process) as a global array sharded over the mesh;
+    each process transfers only its own devices' blocks."""
+    return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
+
+
+def _gathered(x) -> np.ndarray:
+    """A global result as one host array on this process (all-gathered across processes)."""
+    if x.is_fully_addressable:
+        return np.asarray(x)
+    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+
+@functools.cache
+def _sharded(program, mesh: Mesh, traced: bool, chunk: int = 0):
+    """`program` under `jax.shard_map` over `mesh`'s event axis, jitted (concrete inputs) or
+    as a traceable function whose per-device block runs as `lax.map` over chunks of `chunk`
+    (traced inputs, each chunk rematerialised as in the one-device branch)."""
+    spec = P(mesh.axis_names[0])
+
+    def run(batch, shared):
+        dynamic, static = eqx.partition(shared, eqx.is_array)
+
+        def local(block, dyn):
+            sh = eqx.combine(dyn, static)
+            if not traced:
+                return program(block, sh)
+            m = jax.tree.leaves(block)[0].shape[0] // chunk
+            stacked = jax.tree.map(lambda x: x.reshape(m, chunk, *x.shape[1:]), block)
+            out = jax.lax.map(jax.checkpoint(lambda c: program(c, sh)), stacked)
+            return jax.tree.map(lambda x: x.reshape(m * chunk, *x.shape[2:]), out)
+
+        return jax.shard_map(local, mesh=mesh, in_specs=(spec, P()), out_specs=spec, check_vma=False)(
+            batch, dynamic
+        )
+
+    return run if traced else eqx.filter_jit(run)
 
 
 @functools.cache

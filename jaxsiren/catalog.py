@@ -152,6 +152,7 @@ def simulate_catalog(
     progress=None,
     counterpart: tuple[Jet, Instrument] | None = None,
     nuisance_prior: dict[str, float] | None = None,
+    devices=None,
 ) -> Catalog:
     """Draw sources until exactly `n_events` pass `snr_threshold`; errors and mock data for each.
 
@@ -167,6 +168,10 @@ def simulate_catalog(
     Fisher ((d_L, v), every other parameter known); a dict marginalises the full 9x9
     Fisher onto (d_L, v) with those Gaussian prior widths (`marginal_fisher`; 0 = known,
     absent or inf = free). The metadata records both.
+
+    `devices` (default: every device JAX sees, under `jax.distributed` every process's)
+    shards each batch's SNRs and the Fisher matrices over devices; the catalog is the
+    same bit for bit on any number of devices or processes.
     """
     require_x64("jaxsiren.simulate_catalog")
     if n_events < 1:
@@ -189,7 +194,7 @@ def simulate_catalog(
         idx = jnp.arange(drawn, drawn + batch_size)
         src = draw_sources(key_src, idx, table, population, inclination, cosmo)
         if counterpart is None:
-            rho = np.asarray(snr(src.params, network))
+            rho = np.asarray(snr(src.params, network, devices=devices))
             hit = np.nonzero(rho > snr_threshold)[0]
         else:
             # The GRB first: it is cheap and rare (~1e-4 of all mergers), so only sources
@@ -198,7 +203,7 @@ def simulate_catalog(
             rho = np.zeros(batch_size)
             if grb.size:
                 rho[grb] = np.asarray(
-                    snr(jax.tree.map(lambda x, g=grb: np.asarray(x)[g], src.params), network)
+                    snr(jax.tree.map(lambda x, g=grb: np.asarray(x)[g], src.params), network, devices=devices)
                 )
             hit = grb[rho[grb] > snr_threshold]
         kept.append((np.asarray(idx)[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))
@@ -212,11 +217,11 @@ def simulate_catalog(
     n_drawn = int(index[-1]) + 1
     params = jax.tree.map(jnp.asarray, src.params)
     if nuisance_prior is None:
-        fim = fisher_matrix(params, network)
+        fim = fisher_matrix(params, network, devices=devices)
     else:
-        full = fisher_matrix(params, network, ALL_PARAMETERS)
+        full = fisher_matrix(params, network, ALL_PARAMETERS, devices=devices)
         fim = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance_prior).fim
-    err = distance_error(fim, params.dl, params.v, prior, method)
+    err = distance_error(fim, params.dl, params.v, prior, method, devices=devices)
     s_lens = lensing_error(src.z, params.dl)
     s_tot = total_error(err.sigma, s_lens)
     noise = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key_obs, i)))(jnp.asarray(index))

@@ -46,7 +46,7 @@ from jax.scipy.special import ndtr
 from jaxtyping import Array
 
 from jaxsiren._checks import check_range, require_x64
-from jaxsiren._chunks import DEFAULT_CHUNK, as_traced
+from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh
 from jaxsiren.assemble import (
     cosmology_of,
     counterpart_of,
@@ -216,13 +216,15 @@ def _freeze_tables(net: Network) -> Network:
     return eqx.tree_at(lambda n: tuple(d.noise for d in n.detectors), net, noises)
 
 
-def forecast_terms(design: Design, sample: PopulationSample, tau=DEFAULT_TAU, chunk_size=DEFAULT_CHUNK):
+def forecast_terms(
+    design: Design, sample: PopulationSample, tau=DEFAULT_TAU, chunk_size=DEFAULT_CHUNK, devices=None
+):
     """Per-source SNR, selection weight, errors and Fisher blocks (traceable; see `forecast`)."""
     net = _freeze_tables(design.network)
     v = inclination_of(design, sample.xi)
     ev = eqx.tree_at(lambda p: p.v, sample.params, v)
     # Traced here: fisher_matrix runs its chunk program under lax.map, rematerialised.
-    fim = fisher_matrix(ev, net, ("dl", "v"), chunk_size=chunk_size)
+    fim = fisher_matrix(ev, net, ("dl", "v"), chunk_size=chunk_size, devices=devices)
     # rho^2 = (h|h) = d_L^2 Gamma_dd exactly (d h/d d_L = -h/d_L); guarded for a zero block.
     g_dd = jnp.maximum(fim[:, 0, 0], 1e-300)
     snr = ev.dl * jnp.sqrt(g_dd)
@@ -231,13 +233,13 @@ def forecast_terms(design: Design, sample: PopulationSample, tau=DEFAULT_TAU, ch
         # GW and GRB both detected (the GRB's smooth probability, in view included).
         weight = weight * detection_probability(*design.counterpart, sample.z, ev.dl, v)
     analysis = analysis_prior_of(design)
-    err = distance_error(fim, ev.dl, v, analysis, chunk_size=chunk_size)
+    err = distance_error(fim, ev.dl, v, analysis, chunk_size=chunk_size, devices=devices)
     sigma_tot = jnp.sqrt(err.sigma**2 + sample.sigma_lens**2)
     return EventTerms(snr=snr, weight=weight, sigma_inst=err.sigma, sigma_tot=sigma_tot, fisher_dl_v=fim)
 
 
-def _forecast(design, sample, tau, chunk_size):
-    t = forecast_terms(design, sample, tau, chunk_size)
+def _forecast(design, sample, tau, chunk_size, mesh):
+    t = forecast_terms(design, sample, tau, chunk_size, mesh)
     dl = sample.params.dl
     w_sum = jnp.sum(t.weight)
     safe = jnp.maximum(w_sum, 1e-300)  # no source detectable: zero information, not NaN
@@ -264,7 +266,12 @@ _forecast_jit = eqx.filter_jit(_forecast)
 
 
 def forecast(
-    design: Design, sample: PopulationSample, *, tau=DEFAULT_TAU, chunk_size: int = DEFAULT_CHUNK
+    design: Design,
+    sample: PopulationSample,
+    *,
+    tau=DEFAULT_TAU,
+    chunk_size: int = DEFAULT_CHUNK,
+    devices=None,
 ) -> Forecast:
     """sigma(H0)/H0, sigma(Om) and the detection statistics of a catalog of
     ``design.n_events`` detected sirens, as a smooth function of the design.
@@ -272,11 +279,13 @@ def forecast(
     See the module docstring for the estimator. `tau` is the width of the smooth SNR
     selection (tau -> 0: the hard cut). Differentiable in `design` (and `tau`) with
     `jax.grad`; compiled once per network structure and sample size (float leaves become
-    traced inputs, so new values reuse the program).
+    traced inputs, so new values reuse the program). `devices` (default: every device JAX
+    sees) shards the sources over devices (`jax.shard_map` inside the traced program, so
+    gradients are sharded too); the forecast is the same on any number of them.
     """
     require_x64("jaxsiren.forecast")
     design, tau = as_traced((design, tau))
-    return _forecast_jit(design, sample, tau, int(chunk_size))
+    return _forecast_jit(design, sample, tau, int(chunk_size), event_mesh(devices))
 
 
 __all__ = [

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren._chunks import DEFAULT_CHUNK, map_chunks, to_device
+from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
 from jaxsiren.network import Network, as_batch, whitened_strain
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
 
@@ -96,6 +96,7 @@ def fisher_matrix(
     *,
     earth_rotation: bool = True,
     chunk_size: int = DEFAULT_CHUNK,
+    devices=None,
 ) -> Float[Array, "*n k k"]:
     """Network Fisher matrices of every event over `wrt`, shape ``ev.shape + (k, k)``.
 
@@ -103,15 +104,18 @@ def fisher_matrix(
     detectors at their orientation at t_c (the paper's simplified regime). Events run
     through one compiled program of `chunk_size` events (peak memory ~ chunk * n_det *
     n_freq * k complex numbers), reused for any batch size and any detector angles.
-    Concrete inputs are validated first.
+    Concrete inputs are validated first. `devices` (default: every device JAX sees; see
+    `jaxsiren._chunks.event_mesh`) shards the events over devices; the result is the same
+    on any number of them and stays sharded over the event axis.
     """
     require_x64("jaxsiren.fisher_matrix")
     wrt = _check_wrt(wrt)
     if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
         ev.validate()
     flat, shape = as_batch(ev)
-    fim = map_chunks(_fisher_chunk, flat, (net, wrt, bool(earth_rotation)), int(chunk_size))
-    return to_device(fim.reshape(*shape, len(wrt), len(wrt)))
+    mesh = event_mesh(devices)
+    fim = map_chunks(_fisher_chunk, flat, (net, wrt, bool(earth_rotation)), int(chunk_size), mesh)
+    return to_device(fim.reshape(*shape, len(wrt), len(wrt)), mesh)
 
 
 class Inverse(eqx.Module):

@@ -29,7 +29,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, map_chunks, to_device
+from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
 from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights
 from jaxsiren.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain
@@ -221,21 +221,25 @@ def snr(
     per_detector: bool = False,
     earth_rotation: bool = True,
     chunk_size: int = DEFAULT_CHUNK,
+    devices=None,
 ) -> Float[Array, "*n"] | Float[Array, "*n n_det"]:
     """Network SNR rho = sqrt(sum_I rho_I^2) of each event, or (…, n_det) per detector.
 
     Fields of `ev` broadcast together; the batch runs through one compiled program of
     `chunk_size` events (`jaxsiren._chunks`): memory stays bounded and a new batch size
-    or a new detector angle compiles nothing. Concrete inputs are validated.
+    or a new detector angle compiles nothing. Concrete inputs are validated. `devices`
+    (default: every device JAX sees) shards the events over devices, with the same result
+    on any number of them (`jaxsiren._chunks.event_mesh`).
     """
     require_x64("jaxsiren.snr")
     if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
         ev.validate()
     flat, shape = as_batch(ev)
-    rho = map_chunks(_snr_chunk, flat, (net, bool(earth_rotation)), int(chunk_size))
+    mesh = event_mesh(devices)
+    rho = map_chunks(_snr_chunk, flat, (net, bool(earth_rotation)), int(chunk_size), mesh)
     if per_detector:
-        return to_device(rho[:, 1:].reshape(*shape, net.n_det))
-    return to_device(rho[:, 0].reshape(shape))
+        return to_device(rho[:, 1:].reshape(*shape, net.n_det), mesh)
+    return to_device(rho[:, 0].reshape(shape), mesh)
 
 
 def _snr_chunk(ev, shared):

@@ -24,7 +24,7 @@ from jax.scipy.stats import norm
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
-from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, map_chunks, to_device
+from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren._quadrature import gauss_legendre
 
 # Physical range of v used by the posterior (the paper's positive-v convention).
@@ -253,6 +253,7 @@ def distance_error(
     quadrature: bool | None = None,
     n_nodes: int = N_POSTERIOR_NODES,
     chunk_size: int = DEFAULT_CHUNK,
+    devices=None,
 ) -> DistanceError:
     """Instrumental d_L error of each event from its (d_L, v) Fisher block `fim`.
 
@@ -264,7 +265,8 @@ def distance_error(
 
     Never NaN: where Fisher plus prior is singular (v = 1 without a prior, method
     "gaussian"), sigma is +inf and `singular` is True. The batch runs through one
-    compiled program of `chunk_size` events; a new sigma_v reuses it.
+    compiled program of `chunk_size` events; a new sigma_v reuses it. `devices` (default:
+    every device JAX sees) shards the events over devices, as in `jaxsiren.snr`.
     """
     prior = FlatPrior() if prior is None else prior
     if method not in METHODS:
@@ -274,8 +276,9 @@ def distance_error(
         raise ValueError(f"v_range must satisfy -1 <= lo < hi <= 1, got {v_range}")
     (fim, v), shape = broadcast_flat([fim, v], [2, 0])
     options = (method, quadrature, int(n_nodes))
-    out = map_chunks(_distance_error_chunk, (fim, v), (prior, (lo, hi), options), int(chunk_size))
-    return jax.tree.map(lambda x: to_device(x.reshape(shape)), out)
+    mesh = event_mesh(devices)
+    out = map_chunks(_distance_error_chunk, (fim, v), (prior, (lo, hi), options), int(chunk_size), mesh)
+    return jax.tree.map(lambda x: to_device(x.reshape(shape), mesh), out)
 
 
 def _distance_error_chunk(batch, shared) -> DistanceError:
