@@ -1,7 +1,7 @@
 """The `jaxsiren` command: reproduce the paper, or run its stages one by one.
 
     jaxsiren reproduce [--out DIR] [--fast] [--seed S] [--resume]
-    jaxsiren simulate CONFIG.toml|A|B|C|D|<preset> [--out FILE] [--events N] [--seed S]
+    jaxsiren simulate CONFIG.toml|A|B|C|D|<preset> [--out FILE|DIR] [--events N] [--seed S] [--part-size P]
     jaxsiren fit CATALOG [--out FILE]
     jaxsiren gp CATALOG [--out DIR]
     jaxsiren plot CATALOG [--out DIR]
@@ -10,6 +10,12 @@
     jaxsiren rates --network ET+CE --instrument THESEUS-XGIS [--jet NAME] [--json]
 
 Bad input ends with a one-line error and exit status 2 (``--debug`` shows the traceback).
+
+Many hosts: ``jaxsiren --distributed [--coordinator HOST:PORT --num-processes N
+--process-id I] simulate|reproduce ...`` on every process (or a launcher that JAX detects,
+e.g. Slurm's srun, with no further options). Each process computes its share of the
+events (`jaxsiren._chunks`), every process holds the gathered results, and only
+process 0 prints and writes files.
 """
 
 import argparse
@@ -17,6 +23,11 @@ import json
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
+
+STREAM_ABOVE = 100_000
+"""Catalogs larger than this are streamed to a folder (`jaxsiren.stream`) by default."""
 
 
 def _progress_bars(quiet: bool):
@@ -92,7 +103,13 @@ def cmd_simulate(args, say):
         cfg = cfg.replace(n_events=args.events)
     if args.seed is not None:
         cfg = cfg.replace(seed=args.seed)
-    out = Path(args.out or f"{cfg.name}.csv")
+    streamed = args.part_size is not None or cfg.n_events > STREAM_ABOVE
+    out = Path(args.out or (f"{cfg.name}-stream" if streamed else f"{cfg.name}.csv"))
+    if out.suffix in (".csv", ".npz"):
+        if args.part_size is not None:
+            raise ValueError(f"--part-size streams into a folder; --out {out} is a file name")
+    else:
+        streamed = True
     bar = tqdm(total=cfg.n_events, desc="detected", disable=args.quiet, leave=False, file=sys.stderr)
 
     def progress(n, drawn):
@@ -101,13 +118,32 @@ def cmd_simulate(args, say):
         bar.refresh()
 
     t0 = time.perf_counter()
-    cat = pipeline.simulate(cfg, progress=progress)
+    if streamed:
+        part_size = pipeline.DEFAULT_PART_SIZE if args.part_size is None else args.part_size
+        cat = pipeline.simulate_stream(cfg, out, part_size=part_size, progress=progress)
+        mean = float(np.mean(cat.column("snr")))
+        std = float(np.std(cat.column("snr")))
+    else:
+        cat = pipeline.simulate(cfg, progress=progress)
+        write_catalog(cat, out)  # process 0 only, under --distributed
+        mean, std = cat.snr_stats()
     bar.close()
-    write_catalog(cat, out)
-    mean, std = cat.snr_stats()
+    fit = pipeline.fisher_summary(cat, cfg)
+    acceptance = len(cat) / cat.n_drawn
+    if args.json:
+        summary = {
+            "configuration": cfg.name,
+            "n_events": len(cat),
+            "n_drawn": cat.n_drawn,
+            "snr_mean": mean,
+            **fit,
+            "out": str(out),
+        }
+        say(json.dumps(summary))
+        return
     say(
-        f"{cfg.name}: {len(cat)} events, acceptance {cat.acceptance_rate:.1%}, SNR {mean:.2f} ± {std:.2f}, "
-        f"{time.perf_counter() - t0:.1f} s -> {out}"
+        f"{cfg.name}: {len(cat)} events, acceptance {acceptance:.1%}, SNR {mean:.2f} ± {std:.2f}, "
+        f"Fisher sigma(H0)/H0 {fit['sigma_H0_over_H0']:.3%}, {time.perf_counter() - t0:.1f} s -> {out}"
     )
 
 
@@ -306,6 +342,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not use the persistent compilation cache ($JAXSIREN_CACHE_DIR or ~/.cache/jaxsiren/jax)",
     )
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="run as one process of a jax.distributed job (see --coordinator, or a launcher JAX detects)",
+    )
+    p.add_argument("--coordinator", help="HOST:PORT of process 0 (default $JAX_COORDINATOR_ADDRESS)")
+    p.add_argument("--num-processes", type=int, help="processes in the job (default $JAX_NUM_PROCESSES)")
+    p.add_argument("--process-id", type=int, help="this process's rank (default $JAX_PROCESS_ID)")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("reproduce", help="every result of the paper into one directory")
     r.add_argument("--out", default="jaxsiren-results")
@@ -317,8 +361,15 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="simulate one catalog")
     s.add_argument("target", help="a preset (A, B, C, D, ...) or a TOML configuration")
     s.add_argument("--out", help="catalog file (.csv or .npz; default NAME.csv)")
-    s.add_argument("--events", type=int)
+    s.add_argument("--events", "--n-events", type=int, dest="events", help="detected events to simulate")
+    s.add_argument(
+        "--part-size",
+        type=int,
+        help=f"stream into a folder (--out) in parts of this many events, resuming an interrupted run "
+        f"(the default above {STREAM_ABOVE:,} events, or when --out has no .csv/.npz suffix)",
+    )
     s.add_argument("--seed", type=int)
+    s.add_argument("--json", action="store_true", help="print a JSON summary (with the Fisher sigma(H0)/H0)")
     f = sub.add_parser("fit", help="Lambda-CDM Fisher and NUTS from a catalog")
     f.add_argument("catalog")
     f.add_argument("--out")
@@ -419,11 +470,44 @@ def enable_compile_cache(path: Path | None = None) -> Path:
     return path
 
 
+def start_distributed(coordinator: str | None, num_processes: int | None, process_id: int | None) -> None:
+    """`jax.distributed.initialize` for this process (an entry point's choice).
+
+    Missing values come from $JAX_COORDINATOR_ADDRESS (read by JAX itself),
+    $JAX_NUM_PROCESSES and $JAX_PROCESS_ID, else from the cluster JAX detects (Slurm,
+    Open MPI, ...). On CPU the processes' collectives run over gloo.
+    """
+    import os
+
+    import jax
+
+    if num_processes is None and os.environ.get("JAX_NUM_PROCESSES"):
+        num_processes = int(os.environ["JAX_NUM_PROCESSES"])
+    if process_id is None and os.environ.get("JAX_PROCESS_ID"):
+        process_id = int(os.environ["JAX_PROCESS_ID"])
+    if num_processes is not None and num_processes < 1:
+        raise ValueError(f"--num-processes must be >= 1, got {num_processes}")
+    if process_id is not None and num_processes is not None and not 0 <= process_id < num_processes:
+        raise ValueError(f"--process-id must be in [0, {num_processes - 1}], got {process_id}")
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(
+        coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
+    )
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the CLI is an entry point: it needs float64
+    if args.distributed:
+        try:
+            start_distributed(args.coordinator, args.num_processes, args.process_id)
+        except (ValueError, RuntimeError) as exc:
+            print(f"jaxsiren: error: --distributed: {exc}", file=sys.stderr)
+            return 2
+    if jax.process_index() != 0:
+        args.quiet = True  # one process speaks
     if not args.no_compile_cache:
         try:
             enable_compile_cache()

@@ -15,13 +15,11 @@ sigma_n. Likelihood $\ln L = -\frac12 \sum_n [(d_{obs,n} - d_L(z_n; p))/\sigma_n
 import functools
 import warnings
 
-import blackjax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
-from blackjax.adaptation.base import get_filter_adapt_info_fn
 
 from jaxsiren._checks import require_x64
 from jaxsiren.catalog import Catalog
@@ -29,6 +27,16 @@ from jaxsiren.constants import C_KM_S
 from jaxsiren.cosmology import Cosmology, luminosity_distance
 from jaxsiren.fisher import invert_fisher
 from jaxsiren.priors import total_error
+
+
+def _blackjax():
+    """blackjax, imported on first use: importing it starts JAX's backend, which must wait
+    until an entry point has had the chance to call `jax.distributed.initialize`."""
+    import blackjax
+    import blackjax.adaptation.base
+
+    return blackjax
+
 
 PRIOR_BOUNDS = {"H0": (20.0, 150.0), "Om": (0.01, 0.99), "w0": (-3.0, 1.0), "wa": (-5.0, 5.0)}
 RHAT_MAX = 1.01
@@ -207,11 +215,12 @@ def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_war
     solver = optx.BFGS(rtol=1e-10, atol=1e-10)
     sol = optx.minimise(lambda x, _: -logdensity(x), solver, x0, max_steps=500, throw=False)
     x_map = jnp.where(jnp.isfinite(logdensity(sol.value)), sol.value, x0)
+    blackjax = _blackjax()
     warmup = blackjax.window_adaptation(
         blackjax.nuts,
         logdensity,
         is_mass_matrix_diagonal=False,
-        adaptation_info_fn=get_filter_adapt_info_fn(),
+        adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn(),
     )
 
     def run_chain(k, start):
@@ -280,6 +289,7 @@ def sample_posterior(
         n_samples=int(n_samples),
         vectorized=chain_method == "vectorized",
     )
+    blackjax = _blackjax()
     rhat = np.asarray(blackjax.rhat(pos, chain_axis=0, sample_axis=1))
     ess = np.asarray(blackjax.ess(pos, chain_axis=0, sample_axis=1))
     flat = np.asarray(pos).reshape(-1, len(names))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 
 from jaxsiren import assemble, pipeline, plotting
 from jaxsiren._io import atomic_write
@@ -78,19 +79,35 @@ class StageStore:
 
     def __call__(self, unit: str, compute):
         path = self.dir / f"{unit}.pkl"
-        if self.resume and path.is_file():
-            try:
-                with open(path, "rb") as f:
-                    rec = pickle.load(f)
-                if rec.get("fingerprint") == self.fingerprint:
-                    self.loaded.append(unit)
-                    return rec["value"]
-            except Exception:  # unreadable or from another version: redo it
-                pass
+        stored = self._load(path) if self.resume else None
+        if jax.process_count() > 1:
+            # Every process must take the same branch (the computation has collectives):
+            # process 0 decides, and the others read the folder it wrote.
+            use = bool(multihost_utils.broadcast_one_to_all(np.int32(stored is not None)))
+            if use and stored is None:
+                raise RuntimeError(
+                    f"process {jax.process_index()} cannot read {path}: --resume "
+                    "under jax.distributed needs the output folder on a shared filesystem"
+                )
+            stored = stored if use else None
+        if stored is not None:
+            self.loaded.append(unit)
+            return stored["value"]
         value = compute()
         record = {"fingerprint": self.fingerprint, "value": jax.tree.map(_to_host, value)}
         atomic_write(path, lambda f: pickle.dump(record, f, protocol=pickle.HIGHEST_PROTOCOL))
         return value
+
+    def _load(self, path: Path) -> dict | None:
+        """The stored record at `path` if it is readable and made by this run's fingerprint."""
+        if not path.is_file():
+            return None
+        try:
+            with open(path, "rb") as f:
+                rec = pickle.load(f)
+        except Exception:  # unreadable or from another version: redo it
+            return None
+        return rec if isinstance(rec, dict) and rec.get("fingerprint") == self.fingerprint else None
 
 
 def _to_host(x):
