@@ -51,6 +51,7 @@ from jaxsiren.priors import (
 )
 from jaxsiren.psd import NoiseCurve, load_noise_curve, noise_curve
 from jaxsiren.rates import JointRates, joint_rates
+from jaxsiren.stream import StreamedCatalog, open_stream, stream_catalog
 from jaxsiren.waveform import (
     PARAMETER_NAMES,
     SOURCE_FIELDS,
@@ -92,6 +93,9 @@ __all__ = [
     "reconstruct",
     "sample_posterior",
     "simulate_catalog",
+    "stream_catalog",
+    "open_stream",
+    "StreamedCatalog",
     "write_catalog",
     "DistanceError",
     "FaceOnPrior",

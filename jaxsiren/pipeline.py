@@ -43,6 +43,7 @@ from jaxsiren.inference import (
 from jaxsiren.network import network
 from jaxsiren.population import redshift_table
 from jaxsiren.priors import FaceOnPrior, FlatPrior, distance_error, lensing_error
+from jaxsiren.stream import DEFAULT_PART_SIZE, StreamedCatalog, stream_catalog
 from jaxsiren.waveform import SourceParams
 
 # GW170817-like masses of the paper's Fig. sigma_vs_v: source-frame chirp mass 1.188 Msun,
@@ -118,8 +119,8 @@ PAPER = {
 }
 
 
-def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Catalog:
-    """The catalog of a configuration (seeded by ``cfg.seed``).
+def _simulation_arguments(cfg: Configuration, batch_size: int) -> dict:
+    """`simulate_catalog`'s keyword arguments for a configuration (all but key and size).
 
     With a jet and an instrument, sources are drawn isotropically and kept if GW and GRB
     are both detected; prior "implied" analyses them with the inclination prior the jet
@@ -131,21 +132,41 @@ def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Ca
     else:
         analysis = joint_rates_of(cfg).prior if cfg.prior == "implied" else priors_of(cfg)[0]
         drawn = FlatPrior()
-    return simulate_catalog(
-        jax.random.key(cfg.seed),
+    return dict(
         network=network_of(cfg),
         population=population_of(cfg),
         prior=analysis,
         inclination=drawn,
         cosmo=cosmology_of(cfg),
         snr_threshold=cfg.threshold,
-        n_events=cfg.n_events,
         method=cfg.method,
         batch_size=batch_size,
         metadata={"configuration": cfg.to_dict(), "seed": cfg.seed, "jaxsiren": version("jaxsiren")},
-        progress=progress,
         counterpart=pair,
         nuisance_prior=cfg.nuisance_widths,
+    )
+
+
+def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Catalog:
+    """The catalog of a configuration (seeded by ``cfg.seed``); see `_simulation_arguments`."""
+    args = _simulation_arguments(cfg, batch_size)
+    return simulate_catalog(jax.random.key(cfg.seed), n_events=cfg.n_events, progress=progress, **args)
+
+
+def simulate_stream(
+    cfg: Configuration, out, *, part_size: int = DEFAULT_PART_SIZE, progress=None, batch_size: int = 4096
+) -> StreamedCatalog:
+    """The catalog of a configuration streamed into the folder `out` in parts of
+    `part_size` events (`jaxsiren.stream`): memory of one part, resumed if interrupted."""
+    args = _simulation_arguments(cfg, batch_size)
+    return stream_catalog(
+        out,
+        jax.random.key(cfg.seed),
+        n_events=cfg.n_events,
+        part_size=part_size,
+        settings={"configuration": cfg.to_dict(), "batch_size": batch_size},
+        progress=progress,
+        **args,
     )
 
 
@@ -240,10 +261,16 @@ PAPER_FURTHER = {
 }  # fmt: skip
 
 
-def fisher_summary(cat: Catalog, cfg: Configuration, errors: str = "total") -> dict:
-    """sigma(H0)/H0 and sigma(Om) of the Lambda-CDM Fisher matrix of all events."""
+def fisher_summary(cat: Catalog | StreamedCatalog, cfg: Configuration, errors: str = "total") -> dict:
+    """sigma(H0)/H0 and sigma(Om) of the Lambda-CDM Fisher matrix of all events (of a
+    catalog, or of a streamed one, read column by column)."""
     cosmo = cosmology_of(cfg)
-    z, _, sigma = catalog_data(cat, errors)
+    if isinstance(cat, StreamedCatalog):
+        if errors != "total":
+            raise ValueError(f"a streamed catalog's Fisher summary uses errors='total', got {errors!r}")
+        z, sigma = cat.column("z"), cat.column("sigma_tot")
+    else:
+        z, _, sigma = catalog_data(cat, errors)
     s = np.asarray(fisher_sigmas(cosmo, z, sigma))
     return {"sigma_H0_over_H0": float(s[0] / cfg.H0), "sigma_Om": float(s[1])}
 

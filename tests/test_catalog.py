@@ -107,3 +107,70 @@ def test_bad_arguments(net_et):
         simulate(net_et, batch_size=1000)
     with pytest.raises(ValueError, match="n_events"):
         simulate(net_et, n=0)
+
+
+STREAM_ARGS = dict(
+    population=population.Population(),
+    prior=js.FaceOnPrior(0.05),
+    cosmo=js.FlatLambdaCDM(H0=67.8, Om=0.308),
+    snr_threshold=8.0,
+    batch_size=512,
+    metadata={"configuration": {"name": "test"}},
+)
+
+
+class Interrupt(Exception):
+    pass
+
+
+def stream(out, net, progress=None):
+    return js.stream_catalog(
+        out, jax.random.key(5), n_events=400, part_size=200, network=net, progress=progress, **STREAM_ARGS
+    )
+
+
+def folder_bytes(path):
+    return {p.relative_to(path).as_posix(): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def test_stream_resumes_to_the_uninterrupted_folder(tmp_path, net_et):
+    whole = stream(tmp_path / "whole", net_et)
+    assert whole.complete and len(whole) == 400 and len(list(whole.parts())) == 2
+    # A part is simulate_catalog of fold_in(key, part): checked against a direct call.
+    direct = catalog.simulate_catalog(
+        jax.random.fold_in(jax.random.key(5), 1), network=net_et, n_events=200, **STREAM_ARGS
+    )
+    second = list(whole.parts())[1]
+    for field in catalog.COLUMNS.values():
+        np.testing.assert_array_equal(getattr(second, field), getattr(direct, field), err_msg=field)
+    np.testing.assert_array_equal(whole.column("z")[200:], direct.z)
+    assert whole.n_drawn == sum(p.n_drawn for p in whole.parts())
+
+    def stop_in_second_part(n, drawn):
+        if n > 200:
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        stream(tmp_path / "cut", net_et, progress=stop_in_second_part)
+    cut = js.open_stream(tmp_path / "cut")
+    # Only the finished part is listed, and nothing half-written is left behind.
+    assert not cut.complete and len(cut) == 200
+    assert sorted(p.name for p in (tmp_path / "cut").iterdir()) == ["index.json", "part-00000"]
+    resumed = stream(tmp_path / "cut", net_et)
+    assert resumed.complete
+    assert folder_bytes(tmp_path / "cut") == folder_bytes(tmp_path / "whole")
+    joined = resumed.to_catalog()
+    assert len(joined) == 400 and joined.n_drawn == whole.n_drawn
+
+
+def test_stream_refuses_other_settings(tmp_path, net_et):
+    stream(tmp_path / "s", net_et)
+    with pytest.raises(ValueError, match="other settings"):
+        js.stream_catalog(
+            tmp_path / "s", jax.random.key(6), n_events=400, part_size=200, network=net_et, **STREAM_ARGS
+        )
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(NotADirectoryError):
+        stream(tmp_path / "f", net_et)
+    with pytest.raises(FileNotFoundError, match="no streamed catalog"):
+        js.open_stream(tmp_path)
