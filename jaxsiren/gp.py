@@ -9,6 +9,20 @@ Then $H = c(1+z)^2/[(1+z) d_L' - d_L]$ (flat FRW) with its error propagated thro
 joint covariance (``jax.jacfwd``) or by sampling the joint posterior. Observational H(z)
 data are reconstructed with the same GP directly (no derivative).
 
+Many sirens (`fit_gp(..., method="binned")`, the default above `DENSE_MAX` events): a
+dense GP costs O(N^3) per likelihood (an hour per start at 10^4 events on a 2-core CPU).
+The sirens are compressed, bin by bin in z, into the sufficient statistics of a local
+linear model f(z) ~ f(c) + f'(c)(z - c) about the bin's weighted mean redshift c: the
+weighted mean of the data observes f(c) with variance 1/sum(w), and the weighted slope
+observes f'(c) with variance 1/sum(w (z - c)^2), independently (sum w (z - c) = 0). Under
+the linear model this is exact: the GP posterior and the hyperparameters' likelihood
+surface (up to a constant) are those of the N sirens. What it neglects is f''(c)(z-c)^2/2
+inside a bin; after training, that bias is computed from the trained GP's own f'' at every
+bin, in units of the bin's error; bins above `BINNED_BIAS_TOL` (1e-3 sigma) are halved and
+the GP retrained, and the largest bias left is reported (`GPFit.compression_bias`). The
+GP then conditions on a value and a slope observation per bin (`DerivativeKernel`), and
+the joint (d_L, d_L') covariance is predicted as before.
+
 Seikel, Clarkson & Smith 2012 (JCAP 06, 036), GaPP; units: z, Mpc, km/s/Mpc.
 """
 
@@ -67,6 +81,13 @@ class GPFit(eqx.Module):
     kernel: str = eqx.field(static=True)
     mean: object = eqx.field(static=True, default=None)
     """Mean function of z in data units (or None: zero mean, as GaPP)."""
+    is_derivative: jax.Array | None = None
+    """Per observation: True where it observes f' (the binned method's slopes); None: all f."""
+    compression_bias: float = 0.0
+    """Binned method: the largest neglected curvature bias of a bin's value or slope, in
+    units of that observation's own error (0 for the dense GP)."""
+    n_data: int = eqx.field(static=True, default=0)
+    """Sirens the fit was trained on (before any compression)."""
 
     @property
     def amplitude(self) -> float:
@@ -78,32 +99,177 @@ class GPFit(eqx.Module):
         return float(jnp.exp(self.log_scale))
 
 
-def _build(log_amp, log_scale, z, sigma, kernel, derivative):
+def _build(log_amp, log_scale, z, sigma, kernel, derivative, flags=None):
+    """The GP over observations at `z`; `flags` marks those of f' (None: all of f)."""
     base = jnp.exp(2.0 * log_amp) * KERNELS[kernel](scale=jnp.exp(log_scale))
-    if derivative:
-        return tinygp.GaussianProcess(DerivativeKernel(base), (z, jnp.zeros(z.shape, bool)), diag=sigma**2)
+    if derivative or flags is not None:
+        flags = jnp.zeros(z.shape, bool) if flags is None else flags
+        return tinygp.GaussianProcess(DerivativeKernel(base), (z, flags), diag=sigma**2)
     return tinygp.GaussianProcess(base, z, diag=sigma**2)
 
 
 @eqx.filter_jit
-def _train(z, y, sigma, init, kernel):
+def _train(z, y, sigma, init, kernel, flags=None):
     def nll(p, _):
-        return -_build(p[0], p[1], z, sigma, kernel, False).log_probability(y)
+        return -_build(p[0], p[1], z, sigma, kernel, False, flags).log_probability(y)
 
     sol = optx.minimise(nll, optx.BFGS(rtol=1e-9, atol=1e-9), init, max_steps=400, throw=False)
     return sol.value, nll(sol.value, None)
 
 
-def fit_gp(z, y, sigma, *, kernel: str = "squared_exponential", mean=None, n_starts: int = 4) -> GPFit:
+DENSE_MAX = 2000
+"""`fit_gp`'s "auto" method is dense up to this many sirens, binned above."""
+DEFAULT_BINS = 64
+BINNED_BIAS_TOL = 1e-3
+"""Largest curvature bias left in a bin, in units of its own error. The biases of
+neighbouring bins share a sign (f'' changes slowly), so they add up rather than average
+out: on catalog A (1,000 sirens) a tolerance of 0.1 left sigma_H/H 16% off the dense GP
+where sigma_H/H < 0.3, 0.01 left 2.3%, 1e-3 left 0.06% (113 bins)."""
+METHODS = ("auto", "dense", "binned")
+
+
+class BinnedSirens(eqx.Module):
+    """Sirens compressed bin by bin (see the module docstring); numpy arrays per bin."""
+
+    centre: np.ndarray
+    """Weighted mean redshift c of each bin."""
+    value: np.ndarray
+    """Weighted mean of the data: observes f(c)."""
+    value_sigma: np.ndarray
+    slope: np.ndarray
+    """Weighted least-squares slope: observes f'(c) (NaN where a bin has no spread in z)."""
+    slope_sigma: np.ndarray
+    spread: np.ndarray
+    """sum w (z - c)^2 / sum w: the value's curvature bias is f''(c) spread / 2."""
+    skew: np.ndarray
+    """sum w (z - c)^3 / sum w (z - c)^2: the slope's curvature bias is f''(c) skew / 2."""
+    count: np.ndarray
+    starts: np.ndarray
+    """Position of each bin's first siren among the z-sorted sirens."""
+
+
+def bin_sirens(z, y, sigma, n_bins: int, starts=None) -> BinnedSirens:
+    """Compress sirens (z, y, sigma) into `n_bins` bins of equal count in z, or into the
+    bins that begin at the positions `starts` of the z-sorted sirens (then `n_bins` is
+    ignored)."""
+    z, y, sigma = (np.asarray(a, dtype=float) for a in (z, y, sigma))
+    order = np.argsort(z, kind="stable")
+    z, y, w = z[order], y[order], 1.0 / sigma[order] ** 2
+    if starts is None:
+        if n_bins < 2:
+            raise ValueError(f"n_bins must be >= 2, got {n_bins}")
+        starts = np.unique((np.arange(n_bins) * z.size) // n_bins)
+    n_bins = len(starts)
+    labels = np.searchsorted(starts, np.arange(z.size), side="right") - 1
+    w_sum = np.bincount(labels, w, n_bins)
+    c = np.bincount(labels, w * z, n_bins) / w_sum
+    dz = z - c[labels]
+    value = np.bincount(labels, w * y, n_bins) / w_sum
+    s2 = np.bincount(labels, w * dz**2, n_bins)
+    s3 = np.bincount(labels, w * dz**3, n_bins)
+    spread_ok = s2 > 1e-12 * w_sum * np.maximum(c, 1e-3) ** 2
+    safe = np.where(spread_ok, s2, 1.0)
+    slope = np.where(spread_ok, np.bincount(labels, w * dz * y, n_bins) / safe, np.nan)
+    return BinnedSirens(
+        centre=c, value=value, value_sigma=1.0 / np.sqrt(w_sum),
+        slope=slope, slope_sigma=np.where(spread_ok, 1.0 / np.sqrt(safe), np.inf),
+        spread=s2 / w_sum, skew=np.where(spread_ok, s3 / safe, 0.0), count=np.bincount(labels, None, n_bins),
+        starts=np.asarray(starts),
+    )  # fmt: skip
+
+
+PAD_TO = 64
+PAD_SIGMA = 1e8
+"""Observations are padded to a multiple of PAD_TO (one compiled training per size class)
+with copies of the first value observation whose error is PAD_SIGMA times the data's
+scale: each moves the posterior by ~1e-16 of its own weight, i.e. not at all."""
+
+
+def _observations(b: BinnedSirens):
+    """(z, y, sigma, is_derivative) of the binned values and the slopes that exist, padded
+    to a multiple of PAD_TO."""
+    has = np.isfinite(b.slope)
+    z = np.concatenate([b.centre, b.centre[has]])
+    y = np.concatenate([b.value, b.slope[has]])
+    s = np.concatenate([b.value_sigma, b.slope_sigma[has]])
+    flags = np.concatenate([np.zeros(b.centre.size, bool), np.ones(int(has.sum()), bool)])
+    pad = -z.size % PAD_TO
+    return (
+        np.concatenate([z, np.full(pad, z[0])]),
+        np.concatenate([y, np.full(pad, y[0])]),
+        np.concatenate([s, np.full(pad, PAD_SIGMA)]),
+        np.concatenate([flags, np.zeros(pad, bool)]),
+    )
+
+
+@eqx.filter_jit
+def _curvature(log_amp, log_scale, z, y, sigma, flags, kernel, at):
+    """f''(at) of the trained GP's posterior mean (in the data's scaled units)."""
+    flags = jnp.zeros(z.shape, bool) if flags is None else flags
+    gp = _build(log_amp, log_scale, z, sigma, kernel, False, flags)
+    kern = gp.kernel
+    alpha = jnp.linalg.solve(gp.covariance, y - gp.loc)  # (K + diag)^-1 (y - m)
+
+    def mean(x):
+        return jax.vmap(lambda zj, fj: kern.evaluate((x, False), (zj, fj)))(z, flags) @ alpha
+
+    return jax.vmap(jax.grad(jax.grad(mean)))(at)
+
+
+def _bin_bias(fit, b: BinnedSirens) -> np.ndarray:
+    """Per bin: max(|f''| spread/2 / value_sigma, |f''| |skew|/2 / slope_sigma), with f''
+    of `fit`'s posterior mean at the bin's centre (the curvature the compression drops)."""
+    f2 = np.abs(
+        np.asarray(
+            _curvature(fit.log_amp, fit.log_scale, fit.z, fit.y, fit.sigma, fit.is_derivative, fit.kernel,
+                       jnp.asarray(b.centre))
+        )
+    )  # fmt: skip
+    on_value = f2 * b.spread / 2 / b.value_sigma
+    on_slope = np.where(np.isfinite(b.slope), f2 * np.abs(b.skew) / 2 / b.slope_sigma, 0.0)
+    return np.maximum(on_value, on_slope)
+
+
+def _split(z, ys, ss, b: BinnedSirens, fit, tol: float) -> BinnedSirens:
+    """Halve (by count) every bin whose curvature bias under `fit` exceeds `tol`, until
+    none does (a bin of one siren has none)."""
+    for _ in range(64):
+        bias = _bin_bias(fit, b)
+        ends = np.append(b.starts[1:], z.size)
+        split = (bias > tol) & (ends - b.starts > 1)
+        if not split.any():
+            return b
+        mids = (b.starts[split] + ends[split]) // 2
+        b = bin_sirens(z, ys, ss, 0, starts=np.union1d(b.starts, mids))
+    return b
+
+
+def fit_gp(
+    z,
+    y,
+    sigma,
+    *,
+    kernel: str = "squared_exponential",
+    mean=None,
+    n_starts: int = 4,
+    method: str = "auto",
+    n_bins: int = DEFAULT_BINS,
+) -> GPFit:
     """Train a GP on data y(z) with 1-sigma errors `sigma` (any units; e.g. d_L in Mpc).
 
     Starts: GaPP's guess (sigma_f = (max y - min y)/2, l = (max z - min z)/2) and
     `n_starts - 1` others spread by factors of 3 in l and 2 in sigma_f; the best optimum
     is kept and all are reported in `starts`.
+
+    `method`: "dense" (every datum an observation, O(N^3)), "binned" (`n_bins` bins of
+    equal count to start, each halved while its curvature bias exceeds `BINNED_BIAS_TOL`
+    of its own error; see the module docstring) or "auto" (dense up to `DENSE_MAX` data).
     """
     require_x64("jaxsiren.fit_gp")
     if kernel not in KERNELS:
         raise ValueError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     z, y, sigma = (jnp.asarray(a, dtype=float) for a in (z, y, sigma))
     if not (z.shape == y.shape == sigma.shape and z.ndim == 1 and z.size >= 3):
         raise ValueError(
@@ -114,14 +280,44 @@ def fit_gp(z, y, sigma, *, kernel: str = "squared_exponential", mean=None, n_sta
     scale = float(jnp.max(jnp.abs(y)))
     ys = (y if mean is None else y - mean(z)) / scale
     ss = sigma / scale
+    binned = method == "binned" or (method == "auto" and z.size > DENSE_MAX)
+    if not binned:
+        return _fit(z, ys, ss, None, scale, kernel, mean, n_starts, z.size)
+    if not 2 <= n_bins <= z.size:
+        raise ValueError(f"n_bins must be in [2, {z.size}] (the number of data), got {n_bins}")
+    # Train on equal-count bins; halve the bins whose neglected curvature (from the
+    # trained GP's f'') exceeds BINNED_BIAS_TOL of their own error; retrain; repeat.
+    b = bin_sirens(z, ys, ss, n_bins)
+
+    def train(bins):
+        return _fit(*(jnp.asarray(a) for a in _observations(bins)), scale, kernel, mean, n_starts, z.size)
+
+    for _ in range(4):
+        fit = train(b)
+        finer = _split(z, ys, ss, b, fit, BINNED_BIAS_TOL)
+        if finer.starts.size == b.starts.size:
+            break
+        b = finer
+    else:
+        fit = train(b)
+    return eqx.tree_at(lambda f: f.compression_bias, fit, float(_bin_bias(fit, b).max()))
+
+
+def _fit(z, ys, ss, flags, scale, kernel, mean, n_starts, n_data) -> GPFit:
+    """Train from `n_starts` starts on observations (values, and slopes where `flags`)."""
+    values = ys if flags is None else ys[~flags]
+    z_values = z if flags is None else z[~flags]
     guess = np.array(
-        [np.log((float(ys.max()) - float(ys.min())) / 2), np.log((float(z.max()) - float(z.min())) / 2)]
+        [
+            np.log((float(values.max()) - float(values.min())) / 2),
+            np.log((float(z_values.max()) - float(z_values.min())) / 2),
+        ]
     )
     factors = [(0.0, 0.0), (np.log(2.0), np.log(3.0)), (-np.log(2.0), -np.log(3.0)), (0.0, np.log(9.0))]
     rows = []
     for da, dl in (factors * (1 + n_starts // 4))[:n_starts]:
         init = jnp.asarray(guess + np.array([da, dl]))
-        value, nll = _train(z, ys, ss, init, kernel)
+        value, nll = _train(z, ys, ss, init, kernel, flags)
         rows.append([float(init[0]), float(init[1]), float(nll), float(value[0]), float(value[1])])
     rows = np.array(rows)
     ok = np.isfinite(rows[:, 2])
@@ -130,7 +326,7 @@ def fit_gp(z, y, sigma, *, kernel: str = "squared_exponential", mean=None, n_sta
     best = rows[np.nanargmin(np.where(ok, rows[:, 2], np.inf))]
     return GPFit(
         z=z, y=ys, sigma=ss, scale=scale, log_amp=jnp.asarray(best[3]), log_scale=jnp.asarray(best[4]),
-        starts=rows[:, :3], kernel=kernel, mean=mean,
+        starts=rows[:, :3], kernel=kernel, mean=mean, is_derivative=flags, n_data=int(n_data),
     )  # fmt: skip
 
 
@@ -163,7 +359,7 @@ def reconstruct(fit: GPFit, z_grid, derivative: bool = True) -> Reconstruction:
     """Predict f (and f') on `z_grid` in the data's units, with the joint covariance."""
     zg = jnp.asarray(z_grid, dtype=float)
     m = zg.shape[0]
-    gp = _build(fit.log_amp, fit.log_scale, fit.z, fit.sigma, fit.kernel, True)
+    gp = _build(fit.log_amp, fit.log_scale, fit.z, fit.sigma, fit.kernel, True, fit.is_derivative)
     if derivative:
         x_test = (jnp.concatenate([zg, zg]), jnp.concatenate([jnp.zeros(m, bool), jnp.ones(m, bool)]))
     else:

@@ -144,3 +144,49 @@ def test_depth_on_a_catalog_whose_gp_is_poor_at_low_z():
     depth = gp.depth_of_precision(h, z_from=z.min())
     assert gp.first_crossing(zg, rel - 0.1) < z.min() < 2.5 < depth < 3.0
     np.testing.assert_array_less(rel[(zg > z.min()) & (zg < depth)], 0.1)
+
+
+def test_binned_gp_agrees_with_the_dense_gp():
+    # 600 sirens with catalog-like errors (3% of d_L plus lensing-size scatter).
+    rng = np.random.default_rng(2)
+    z = np.sort(rng.uniform(0.1, 3.0, 600))
+    dl = np.asarray(js.luminosity_distance(js.FlatLambdaCDM(67.8, 0.308), z))
+    sig = dl * (0.02 + 0.02 * z / 3)
+    d = dl + sig * rng.normal(size=z.size)
+    dense = gp.fit_gp(z, d, sig, method="dense", n_starts=1)
+    binned = gp.fit_gp(z, d, sig, method="binned", n_starts=1)
+    assert binned.z.shape[0] < z.size and binned.n_data == z.size
+    assert 0 < binned.compression_bias <= gp.BINNED_BIAS_TOL
+    grid = np.linspace(0.0, 3.0, 120)
+    hd, hb = (gp.hubble_from_distances(gp.reconstruct(f, grid)) for f in (dense, binned))
+    inside = (grid >= z.min()) & (grid <= z.max())
+    ratio = np.asarray(hb.sigma / hb.H)[inside] / np.asarray(hd.sigma / hd.H)[inside]
+    # The issue's bar: sigma_H/H within 2% over the data range, the 10% depth within
+    # 0.05; at a 1e-3 sigma bias per bin the measured difference is ~0.1% (catalog A: 0.06%).
+    assert np.max(np.abs(ratio - 1)) < 0.02
+    assert np.max(np.abs(np.asarray(hb.H - hd.H)[inside] / np.asarray(hd.sigma)[inside])) < 0.05
+    depth = [gp.depth_of_precision(h, z_from=z.min()) for h in (hd, hb)]
+    assert abs(depth[0] - depth[1]) < 0.05
+
+
+def test_binning_is_exact_for_bins_without_spread():
+    # Sufficiency: the binned value and slope carry everything the sirens of a bin say
+    # about f and f' at its centre, up to the curvature inside the bin. Shrinking every
+    # bin's spread by 10 must shrink the difference from the dense GP by ~100.
+    rng = np.random.default_rng(0)
+    centres = np.repeat(np.linspace(0.1, 3.0, 60), 4)
+    jitter = rng.uniform(-0.025, 0.025, centres.size)
+    grid = np.linspace(0.2, 2.9, 40)
+    diffs = []
+    for shrink in (1.0, 0.1):
+        z = centres + shrink * jitter
+        y, s = smooth(z) + 0.05 * rng.normal(size=z.size), np.full(z.size, 0.05)
+        kw = dict(scale=1.0, log_amp=jnp.asarray(0.0), log_scale=jnp.asarray(0.0), starts=np.zeros((1, 3)),
+                  kernel="squared_exponential")  # fmt: skip
+        dense = gp.GPFit(z=jnp.asarray(z), y=jnp.asarray(y), sigma=jnp.asarray(s), **kw)
+        b = gp.bin_sirens(z, y, s, 0, starts=np.arange(0, z.size, 4))
+        zb, yb, sb, flags = (jnp.asarray(a) for a in gp._observations(b))
+        binned = gp.GPFit(z=zb, y=yb, sigma=sb, is_derivative=flags, **kw)
+        rd, rb = gp.reconstruct(dense, grid), gp.reconstruct(binned, grid)
+        diffs.append(float(jnp.max(jnp.abs(rb.sigma_df / rd.sigma_df - 1))))
+    assert diffs[0] < 1e-2 and 50 < diffs[0] / diffs[1] < 200, diffs
