@@ -6,12 +6,13 @@
 # Needs a Python environment where jaxsiren is installed and JAX sees a GPU, e.g.
 #   python3 -m venv .venv && . .venv/bin/activate && pip install -e . "jax[cuda12]"
 # Usage: bash benchmarks/gpu.sh [max_events]      (default 1000000)
+# (GPU_SH_ANY_DEVICE=1 bash benchmarks/gpu.sh 10000 checks the script itself on a CPU.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MAX_EVENTS="${1:-1000000}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "nvidia-smi: not found"
 python - "$MAX_EVENTS" <<'PY'
-import sys, time
+import os, sys, time
 import jax
 jax.config.update("jax_enable_x64", True)
 import equinox as eqx
@@ -26,7 +27,7 @@ from jaxsiren.design import Design, forecast, population_sample
 dev = jax.devices()[0]
 print(f"device: {dev.device_kind} ({dev.platform}, {len(jax.devices())} device(s)); jax {jax.__version__}; "
       f"jaxsiren {js.__version__}", flush=True)
-if dev.platform != "gpu":
+if dev.platform != "gpu" and not os.environ.get("GPU_SH_ANY_DEVICE"):
     sys.exit("gpu.sh: JAX sees no GPU (install jax[cuda12] where a GPU is present)")
 max_events = int(sys.argv[1])
 net, prior = js.network("ET+CE"), js.FaceOnPrior(0.05)

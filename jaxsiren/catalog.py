@@ -197,8 +197,9 @@ def simulate_catalog(
             rho = np.asarray(snr(src.params, network, devices=devices))
             hit = np.nonzero(rho > snr_threshold)[0]
         else:
-            # The GRB first: it is cheap and rare (~1e-4 of all mergers), so only sources
-            # with a detected GRB pay for an SNR.
+            # The GRB first: it is cheap and rare (2.1e-4 of all mergers for the power-law
+            # jet and Fermi-GBM, B-jet-gbm seed 0), so only sources with a detected GRB
+            # pay for an SNR.
             grb = np.nonzero(np.asarray(_grb_detected(key_grb, idx, src, *counterpart)))[0]
             rho = np.zeros(batch_size)
             if grb.size:

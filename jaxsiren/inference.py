@@ -264,8 +264,9 @@ def sample_posterior(
 
     `cosmo` sets the fiducial values (the optimiser's start) and the fixed parameters.
     Flat priors on `bounds` (default `PRIOR_BOUNDS`). `chain_method` is "sequential"
-    (lax.map, the default: 2.6x faster on this CPU, benchmarks/README.md) or "vectorized"
-    (vmap, chains in lock-step: each step costs the longest trajectory; for accelerators).
+    (lax.map, the default: 2.7x faster in run time and 2.8x in ESS/s on this CPU,
+    benchmarks/README.md) or "vectorized" (vmap, chains in lock-step: each step costs the
+    longest trajectory; for accelerators).
     Warns and sets ``converged=False`` if any R-hat > 1.01.
     """
     require_x64("jaxsiren.sample_posterior")

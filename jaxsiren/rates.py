@@ -140,8 +140,10 @@ class JointRates:
 
 Z_TILT = 0.1
 """Sources are drawn from q(z) ~ p(z)/(z + Z_TILT) and weighted by p/q: nearby events are
-rare but each carries up to ~100x the H0 information of one at z ~ 1 (its error is the v
-prior's floor), so without the tilt the information per event converges slowly."""
+rare but each carries much more H0 information than one at z ~ 1 (its fractional error
+is the v prior's floor, and H0 alone sets d_L there), so without the tilt the information
+per event converges slowly (ET+CE, power-law jet, GBM, 4,096 sources, seeds 1-3: 6.3-12.4
+events for 1% on H0 without the tilt, 5.4-7.9 with it)."""
 
 
 def _tilted_table(table: RedshiftTable) -> tuple[RedshiftTable, float]:

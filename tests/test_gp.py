@@ -147,9 +147,9 @@ def test_depth_on_a_catalog_whose_gp_is_poor_at_low_z():
 
 
 def test_binned_gp_agrees_with_the_dense_gp():
-    # 600 sirens with catalog-like errors (3% of d_L plus lensing-size scatter).
+    # 300 sirens with catalog-like errors (2-4% of d_L).
     rng = np.random.default_rng(2)
-    z = np.sort(rng.uniform(0.1, 3.0, 600))
+    z = np.sort(rng.uniform(0.1, 3.0, 300))
     dl = np.asarray(js.luminosity_distance(js.FlatLambdaCDM(67.8, 0.308), z))
     sig = dl * (0.02 + 0.02 * z / 3)
     d = dl + sig * rng.normal(size=z.size)

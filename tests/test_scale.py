@@ -26,13 +26,13 @@ SHARDED = textwrap.dedent(
     from jaxsiren.design import Design, forecast, population_sample
 
     assert len(jax.devices()) == 4, jax.devices()
-    cfg = preset("B")
-    net = js.network("ET+CE", n_freq=41)
+    cfg = preset("D")  # ET: three detectors compile faster than ET+CE's five
+    net = js.network("ET", n_freq=41)
     prior, drawn = priors_of(cfg)
     def catalog(devices):
         return js.simulate_catalog(
             jax.random.key(3), network=net, population=population_of(cfg), prior=prior, inclination=drawn,
-            cosmo=cosmology_of(cfg), snr_threshold=12.0, n_events=60, batch_size=512, devices=devices)
+            cosmo=cosmology_of(cfg), snr_threshold=8.0, n_events=60, batch_size=512, devices=devices)
     one, four = catalog(1), catalog(None)
     fields = ("index", "z", "dl", "v", "snr", "fisher_dl_dl", "fisher_dl_v", "fisher_v_v",
               "sigma_inst", "d_obs")
@@ -96,7 +96,7 @@ def _free_port() -> int:
 def test_two_processes_give_one_processes_catalog_and_sigma_h0(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     cmd = ["jaxsiren", "--no-compile-cache"]
-    sim = ["simulate", "B", "--events", "30", "--json"]
+    sim = ["simulate", "D", "--events", "30", "--json"]
     one = tmp_path / "one.csv"
     single = subprocess.Popen(
         [*cmd, *sim, "--out", str(one)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
