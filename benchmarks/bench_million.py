@@ -38,7 +38,8 @@ if args.full_9x9:
         ev = jax.tree.map(np.asarray, bns_batch(n, seed=1))
         t0 = time.perf_counter()
         fim = np.asarray(js.fisher_matrix(ev, net, ALL_PARAMETERS))
-        emit({"bench": "full_9x9", "network": "ET+CE", "n_events": n, "first_call_s": round(time.perf_counter() - t0, 2),
+        first = round(time.perf_counter() - t0, 2)
+        emit({"bench": "full_9x9", "network": "ET+CE", "n_events": n, "first_call_s": first,
               "peak_rss_mb": round(peak_rss_mb(), 1), "finite": bool(np.isfinite(fim).all())})  # fmt: skip
     sys.exit()
 
