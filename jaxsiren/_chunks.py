@@ -15,7 +15,7 @@ sees (`event_mesh`; `devices=` on the entry points picks others). Each device ru
 same chunk program on its own contiguous block of events under `jax.shard_map`, so a
 result does not depend on how many devices computed it. On one device nothing changes.
 Under `jax.distributed` the mesh spans every process's devices: each process computes its
-share and the results are gathered to every process (`jaxsiren.distributed`).
+share and the results are gathered to every process (`jaxsiren --distributed`).
 """
 
 import functools
@@ -133,7 +133,7 @@ def to_device(x, mesh: Mesh | None = None):
     """
     if not isinstance(x, np.ndarray):
         return x
-    if mesh is not None and mesh.is_multi_process is False and x.ndim and x.shape[0] % mesh.size == 0:
+    if mesh is not None and not mesh.is_multi_process and x.ndim and x.shape[0] % mesh.size == 0:
         return jax.device_put(x, NamedSharding(mesh, P(mesh.axis_names[0])))
     return jax.device_put(x)
 
@@ -168,18 +168,14 @@ def map_chunks(program, batch, shared, chunk_size: int, mesh: Mesh | None = None
     pad = n_chunks * chunk - n
     shared = as_traced(shared)
     if all_concrete((batch, shared)):
-        host = jax.tree.map(np.asarray, batch)
-        if pad:
-            host = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], pad, axis=0)]), host)
+        host = jax.tree.map(lambda x: _pad_to(np.asarray(x), n + pad, np), batch)
         compiled = _jitted(program)
         outs = [
             compiled(jax.tree.map(lambda x, i=i: x[i * chunk : (i + 1) * chunk], host), shared)
             for i in range(n_chunks)
         ]
         return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs])[:n], *outs)
-    padded = jax.tree.map(
-        lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]) if pad else jnp.asarray(x), batch
-    )
+    padded = jax.tree.map(lambda x: _pad_to(x, n + pad, jnp), batch)
     stacked = jax.tree.map(lambda x: x.reshape(n_chunks, chunk, *x.shape[1:]), padded)
     # Rematerialised: under grad only a chunk's inputs are kept, not its intermediates
     # (thousands of complex strain values per event), so memory stays bounded.
@@ -188,6 +184,8 @@ def map_chunks(program, batch, shared, chunk_size: int, mesh: Mesh | None = None
 
 
 def _pad_to(x, total, xp):
+    """`x` padded along its first axis to `total` rows with copies of its last row (a real
+    event, so no padded lane can produce NaN)."""
     n = x.shape[0]
     return xp.concatenate([x, xp.repeat(x[-1:], total - n, axis=0)]) if total > n else xp.asarray(x)
 

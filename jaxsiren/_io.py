@@ -9,6 +9,7 @@ import tempfile
 from pathlib import Path
 
 import jax
+import numpy as np
 
 
 def atomic_write(path: str | Path, write) -> Path:
@@ -33,3 +34,25 @@ def atomic_write(path: str | Path, write) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def process_0_value(value: int) -> int:
+    """`value` as process 0 has it, on every process of a multi-process JAX run (one
+    process: `value` itself).
+
+    Resuming from files must take the same branch everywhere (the computation has
+    collectives), so process 0 decides from what it sees on disk and the others follow,
+    reading what it wrote (`unreadable` says what to raise when they cannot)."""
+    if jax.process_count() == 1:
+        return value
+    from jax.experimental import multihost_utils
+
+    return int(multihost_utils.broadcast_one_to_all(np.int64(value)))
+
+
+def unreadable(path: Path) -> RuntimeError:
+    """The error of a process that cannot read what process 0 wrote at `path`."""
+    return RuntimeError(
+        f"process {jax.process_index()} cannot read {path}: resuming under jax.distributed "
+        "needs the output folder on a shared filesystem"
+    )

@@ -129,7 +129,6 @@ def cmd_simulate(args, say):
         mean, std = cat.snr_stats()
     bar.close()
     fit = pipeline.fisher_summary(cat, cfg)
-    acceptance = len(cat) / cat.n_drawn
     if args.json:
         summary = {
             "configuration": cfg.name,
@@ -142,7 +141,7 @@ def cmd_simulate(args, say):
         say(json.dumps(summary))
         return
     say(
-        f"{cfg.name}: {len(cat)} events, acceptance {acceptance:.1%}, SNR {mean:.2f} ± {std:.2f}, "
+        f"{cfg.name}: {len(cat)} events, acceptance {cat.acceptance_rate:.1%}, SNR {mean:.2f} ± {std:.2f}, "
         f"Fisher sigma(H0)/H0 {fit['sigma_H0_over_H0']:.3%}, {time.perf_counter() - t0:.1f} s -> {out}"
     )
 
@@ -360,7 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s = sub.add_parser("simulate", help="simulate one catalog")
     s.add_argument("target", help="a preset (A, B, C, D, ...) or a TOML configuration")
-    s.add_argument("--out", help="catalog file (.csv or .npz; default NAME.csv)")
+    s.add_argument(
+        "--out", help="catalog file (.csv or .npz; default NAME.csv), or a folder for a streamed catalog"
+    )
     s.add_argument("--events", "--n-events", type=int, dest="events", help="detected events to simulate")
     s.add_argument(
         "--part-size",

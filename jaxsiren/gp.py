@@ -202,6 +202,12 @@ def _observations(b: BinnedSirens):
     )
 
 
+CURVATURE_NODES = 257
+"""f'' of a trained GP is evaluated on this many points across the data and interpolated
+at the bins' centres: it varies on the kernel's length scale, far wider than a bin, and a
+fixed grid keeps the program's shapes (one compile) while bins are split."""
+
+
 @eqx.filter_jit
 def _curvature(log_amp, log_scale, z, y, sigma, flags, kernel, at):
     """f''(at) of the trained GP's posterior mean (in the data's scaled units)."""
@@ -216,25 +222,29 @@ def _curvature(log_amp, log_scale, z, y, sigma, flags, kernel, at):
     return jax.vmap(jax.grad(jax.grad(mean)))(at)
 
 
-def _bin_bias(fit, b: BinnedSirens) -> np.ndarray:
+def _curvature_table(fit, z) -> tuple[np.ndarray, np.ndarray]:
+    """(grid, |f''| on it) over the sirens' redshift range, for `_bin_bias`."""
+    grid = np.linspace(float(np.min(z)), float(np.max(z)), CURVATURE_NODES)
+    f2 = _curvature(fit.log_amp, fit.log_scale, fit.z, fit.y, fit.sigma, fit.is_derivative, fit.kernel,
+                    jnp.asarray(grid))  # fmt: skip
+    return grid, np.abs(np.asarray(f2))
+
+
+def _bin_bias(curvature, b: BinnedSirens) -> np.ndarray:
     """Per bin: max(|f''| spread/2 / value_sigma, |f''| |skew|/2 / slope_sigma), with f''
-    of `fit`'s posterior mean at the bin's centre (the curvature the compression drops)."""
-    f2 = np.abs(
-        np.asarray(
-            _curvature(fit.log_amp, fit.log_scale, fit.z, fit.y, fit.sigma, fit.is_derivative, fit.kernel,
-                       jnp.asarray(b.centre))
-        )
-    )  # fmt: skip
+    of the trained GP's posterior mean at the bin's centre (the curvature the compression
+    drops); `curvature` is `_curvature_table`'s (grid, |f''|)."""
+    f2 = np.interp(b.centre, *curvature)
     on_value = f2 * b.spread / 2 / b.value_sigma
     on_slope = np.where(np.isfinite(b.slope), f2 * np.abs(b.skew) / 2 / b.slope_sigma, 0.0)
     return np.maximum(on_value, on_slope)
 
 
-def _split(z, ys, ss, b: BinnedSirens, fit, tol: float) -> BinnedSirens:
-    """Halve (by count) every bin whose curvature bias under `fit` exceeds `tol`, until
-    none does (a bin of one siren has none)."""
+def _split(z, ys, ss, b: BinnedSirens, curvature, tol: float) -> BinnedSirens:
+    """Halve (by count) every bin whose curvature bias exceeds `tol`, until none does (a
+    bin of one siren has none)."""
     for _ in range(64):
-        bias = _bin_bias(fit, b)
+        bias = _bin_bias(curvature, b)
         ends = np.append(b.starts[1:], z.size)
         split = (bias > tol) & (ends - b.starts > 1)
         if not split.any():
@@ -294,13 +304,15 @@ def fit_gp(
 
     for _ in range(4):
         fit = train(b)
-        finer = _split(z, ys, ss, b, fit, BINNED_BIAS_TOL)
+        curvature = _curvature_table(fit, z)
+        finer = _split(z, ys, ss, b, curvature, BINNED_BIAS_TOL)
         if finer.starts.size == b.starts.size:
             break
         b = finer
     else:
         fit = train(b)
-    return eqx.tree_at(lambda f: f.compression_bias, fit, float(_bin_bias(fit, b).max()))
+        curvature = _curvature_table(fit, z)
+    return eqx.tree_at(lambda f: f.compression_bias, fit, float(_bin_bias(curvature, b).max()))
 
 
 def _fit(z, ys, ss, flags, scale, kernel, mean, n_starts, n_data) -> GPFit:

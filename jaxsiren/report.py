@@ -20,10 +20,9 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from jax.experimental import multihost_utils
 
 from jaxsiren import assemble, pipeline, plotting
-from jaxsiren._io import atomic_write
+from jaxsiren._io import atomic_write, process_0_value, unreadable
 from jaxsiren.catalog import write_catalog
 from jaxsiren.config import preset
 from jaxsiren.inference import write_chains
@@ -80,17 +79,11 @@ class StageStore:
     def __call__(self, unit: str, compute):
         path = self.dir / f"{unit}.pkl"
         stored = self._load(path) if self.resume else None
-        if jax.process_count() > 1:
-            # Every process must take the same branch (the computation has collectives):
-            # process 0 decides, and the others read the folder it wrote.
-            use = bool(multihost_utils.broadcast_one_to_all(np.int32(stored is not None)))
-            if use and stored is None:
-                raise RuntimeError(
-                    f"process {jax.process_index()} cannot read {path}: --resume "
-                    "under jax.distributed needs the output folder on a shared filesystem"
-                )
-            stored = stored if use else None
-        if stored is not None:
+        # Under jax.distributed process 0 decides and the others read what it wrote.
+        use = process_0_value(int(stored is not None))
+        if use and stored is None:
+            raise unreadable(path)
+        if use:
             self.loaded.append(unit)
             return stored["value"]
         value = compute()

@@ -29,7 +29,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxsiren._io import atomic_write
+from jaxsiren._io import atomic_write, process_0_value, unreadable
 from jaxsiren.catalog import COLUMNS, Catalog, simulate_catalog
 
 FORMAT = "jaxsiren-stream-1"
@@ -107,6 +107,11 @@ def stream_catalog(
     if index is not None and index["fingerprint"] != fingerprint:
         raise ValueError(f"{out} holds a stream made with other settings; remove it or choose another folder")
     parts = [] if index is None else list(index["parts"])
+    # Under jax.distributed every process resumes from the parts process 0 has finished.
+    n_done = process_0_value(len(parts))
+    if n_done > len(parts):
+        raise unreadable(out / INDEX)
+    parts = parts[:n_done]
     out.mkdir(parents=True, exist_ok=True)
     n_parts = -(-n_events // part_size)
     done = sum(q["n_events"] for q in parts)
@@ -136,7 +141,9 @@ def stream_catalog(
         }
         text = json.dumps(index, indent=1, sort_keys=True)
         atomic_write(out / INDEX, lambda f, t=text: f.write(t.encode()))
-    return open_stream(out)
+    # The index as written (every process holds it; under jax.distributed only process 0
+    # wrote it, and another may not see the file yet).
+    return StreamedCatalog(out, index)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,6 +163,11 @@ class StreamedCatalog:
     @property
     def n_drawn(self) -> int:
         return sum(p["n_drawn"] for p in self.index["parts"])
+
+    @property
+    def acceptance_rate(self) -> float:
+        """Detected over drawn, over all parts."""
+        return len(self) / self.n_drawn
 
     @property
     def metadata(self) -> dict:
