@@ -29,6 +29,7 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from jaxsiren._checks import is_concrete
+from jaxsiren._compile import jit
 
 EVENT_AXIS = "events"
 """Name of the mesh axis the event batch is sharded over."""
@@ -257,10 +258,10 @@ def _sharded(program, mesh: Mesh, traced: bool, chunk: int = 0):
             batch, dynamic
         )
 
-    return run if traced else eqx.filter_jit(run)
+    return run if traced else jit(run)
 
 
 @functools.cache
 def _jitted(program):
-    """One `eqx.filter_jit` wrapper per program function (its cache holds the executables)."""
-    return eqx.filter_jit(program)
+    """One jitted wrapper per program function (its cache holds the executables)."""
+    return jit(program)

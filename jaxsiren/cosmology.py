@@ -7,6 +7,11 @@ the cosmology first, so ``jax.grad(f)(cosmo, z)`` returns a cosmology of gradien
 
 Units: H0 and H(z) in km/s/Mpc, distances in Mpc, volumes in Mpc^3, times in Gyr.
 Radiation is neglected (as in the paper, Eq. dl_lcdm).
+
+The distance and time functions are jitted: called eagerly (a user's first d_L), each is
+one small compiled program per input shape, not one per array operation; inside a
+caller's trace they inline as usual. The cosmology is a pytree argument, so a new H0 or
+Om is a new input, not a new program.
 """
 
 import abc
@@ -14,7 +19,6 @@ import abc
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
@@ -89,22 +93,26 @@ def _integrate_ln1pz(integrand, z):
     return jnp.sum(w * integrand(u), axis=-1)
 
 
+@jax.jit
 def comoving_distance(cosmo: Cosmology, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     r"""Line-of-sight comoving distance $D_C = (c/H_0)\int_0^z dz'/E(z')$ in Mpc (Hogg 1999, eq. 15)."""
     chi = _integrate_ln1pz(lambda u: jnp.exp(u) / cosmo.efunc(jnp.expm1(u)), z)
     return hubble_distance(cosmo) * chi
 
 
+@jax.jit
 def luminosity_distance(cosmo: Cosmology, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     r"""Luminosity distance $d_L = (1+z) D_C$ in Mpc (Hogg 1999, eq. 21; flat)."""
     return (1.0 + jnp.asarray(z)) * comoving_distance(cosmo, z)
 
 
+@jax.jit
 def differential_comoving_volume(cosmo: Cosmology, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     r"""Full-sky $dV_C/dz = 4\pi (c/H_0) D_C^2 / E(z)$ in Mpc^3 (Hogg 1999, eq. 28 times 4 pi)."""
     return 4.0 * jnp.pi * hubble_distance(cosmo) * comoving_distance(cosmo, z) ** 2 / cosmo.efunc(z)
 
 
+@jax.jit
 def lookback_time(cosmo: Cosmology, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     r"""Lookback time $t_L = t_H \int_0^z dz'/[(1+z')E(z')]$ in Gyr (Hogg 1999, eq. 30)."""
     return hubble_time(cosmo) * _integrate_ln1pz(lambda u: 1.0 / cosmo.efunc(jnp.expm1(u)), z)
@@ -116,6 +124,7 @@ def _time_integrand(cosmo, x):
     return (2.0 / 3.0) / (x * cosmo.efunc(x ** (-2.0 / 3.0) - 1.0))
 
 
+@jax.jit
 def cosmic_time(cosmo: Cosmology, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     r"""Age of the Universe at z, $t(z) = t_H \int_z^\infty dz'/[(1+z')E(z')]$, in Gyr."""
     x_end = (1.0 + jnp.asarray(z)) ** -1.5
@@ -135,6 +144,8 @@ def redshift_at_time(cosmo: Cosmology, t_gyr: Float[ArrayLike, "*t"]) -> Float[A
     Lambda-CDM inverse (so one step suffices there), differentiable by the implicit
     function theorem. `t_gyr` must be positive; values above the age give z < 0.
     """
+    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
+
     check_range("t_gyr [Gyr]", t_gyr, 0.0, jnp.inf, lo_open=True, hi_open=True)
     t = jnp.asarray(t_gyr, dtype=jnp.result_type(float))
     th = hubble_time(cosmo)

@@ -32,7 +32,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 import tinygp
 
 from jaxsiren._checks import require_x64
@@ -110,6 +109,8 @@ def _build(log_amp, log_scale, z, sigma, kernel, derivative, flags=None):
 
 @eqx.filter_jit
 def _train(z, y, sigma, init, kernel, flags=None):
+    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
+
     def nll(p, _):
         return -_build(p[0], p[1], z, sigma, kernel, False, flags).log_probability(y)
 
@@ -434,6 +435,8 @@ def hubble_direct(rec: Reconstruction) -> HubbleReconstruction:
 def first_crossing(z, g) -> float:
     """The first z where g changes sign (g sampled on z), refined by bisection (optimistix)
     on the linear interpolant of g; NaN if g never changes sign."""
+    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
+
     z, g = np.asarray(z), np.asarray(g)
     idx = np.nonzero(np.sign(g[1:]) != np.sign(g[:-1]))[0]
     if idx.size == 0:

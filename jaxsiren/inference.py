@@ -19,7 +19,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from jaxsiren._checks import require_x64
 from jaxsiren.catalog import Catalog
@@ -208,6 +207,8 @@ def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma):
 
 @functools.partial(jax.jit, static_argnames=("names", "n_chains", "n_warmup", "n_samples", "vectorized"))
 def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_warmup, n_samples, vectorized):
+    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
+
     logdensity = functools.partial(
         _log_posterior, cosmo=cosmo, names=names, bounds=bounds, dl_fn=dl_fn, d_obs=d_obs, sigma=sigma
     )

@@ -31,7 +31,7 @@ from jaxtyping import Array, Float
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
-from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights
+from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights, stack_grids
 from jaxsiren.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain
 
 RULES = ("product", "simpson")
@@ -48,8 +48,11 @@ class Network(eqx.Module):
     """Interferometers observed together, with the frequency grid of their inner products."""
 
     detectors: tuple[Detector, ...]
-    grids: tuple[ProductGrid | None, ...]
-    """Per detector, the shared product-integration grid (None for rule="simpson")."""
+    grids: ProductGrid | None
+    """The product-integration grids of the detectors stacked (leading axis: detector, in
+    order; `jaxsiren.psd.stack_grids`), so one ``vmap`` over the detectors computes every
+    strain: a network compiles one strain program, not one per detector. None for
+    rule="simpson"."""
     f_low: float
     """Lower limit of the inner products [Hz], >= f_lower: a float leaf (a design knob,
     differentiable). The integral starts there exactly, inside the grid laid from f_lower."""
@@ -83,13 +86,13 @@ class Network(eqx.Module):
         self.f_low = float(f_lower)
         if rule == "product":
             cache = {}
-            for d in self.detectors:  # co-located twins (ET) share one grid object
+            for d in self.detectors:  # detectors of one noise curve share one grid
                 if id(d.noise) not in cache:
                     u_lo, u_hi = math.log(f_lower), math.log(f_grid_max)
                     cache[id(d.noise)] = product_grid(d.noise, u_lo, u_hi, n_freq)
-            self.grids = tuple(cache[id(d.noise)] for d in self.detectors)
+            self.grids = stack_grids(cache[id(d.noise)] for d in self.detectors)
         else:
-            self.grids = (None,) * len(self.detectors)
+            self.grids = None
 
     @property
     def n_det(self) -> int:
@@ -158,22 +161,11 @@ def detector_grid(net: Network, k: int, f_upper):
 
     Then sum |h(f) * weight|^2 over the nodes is (h|h) up to f_upper.
     """
-    det, grid = net.detectors[k], net.grids[k]
-    if grid is not None:
-        f = jnp.exp(jnp.asarray(grid.u_nodes))
-        # The integral from f_low to f_upper is the one from the grid's start to f_upper
-        # less the one to f_low (both exact in W, see `product_weights`); at f_low =
-        # f_lower the second is exactly zero, and it is zero where f_upper <= f_low. The
-        # weights to f_low depend on the network alone, so under vmap they are computed
-        # once per batch, not once per event.
-        u_low = jnp.maximum(jnp.log(net.f_low), grid.u_nodes[0])
-        u_up = jnp.log(f_upper)
-        omega = jnp.where(u_up > u_low, product_weights(grid, u_up) - product_weights(grid, u_low), 0.0)
-        # Zero weight outside [f_low, f_upper]: the double where keeps sqrt's derivative
-        # there out of the gradient (inf * 0 would be NaN).
-        inside = omega > 0.0
-        root = jnp.where(inside, jnp.sqrt(jnp.where(inside, omega, 1.0)), 0.0)
-        return f, 2.0 * f ** (7.0 / 6.0) * root / det.noise_scale
+    det = net.detectors[k]
+    if net.grids is not None:
+        grid = jax.tree.map(lambda x: x[k], net.grids)
+        f, root = _product_root(grid, net.f_low, f_upper)
+        return f, root / det.noise_scale
     lo = jnp.maximum(jnp.log(net.f_low), det.noise.log_f[0])
     width = jnp.maximum(jnp.minimum(jnp.log(f_upper), det.noise.log_f[-1]) - lo, 0.0)
     s, w = _simpson_unit(net.n_freq)
@@ -181,18 +173,55 @@ def detector_grid(net: Network, k: int, f_upper):
     return f, 2.0 * jnp.sqrt(f * width * w) * inverse_asd(det.noise, f) / det.noise_scale
 
 
+def _product_root(grid: ProductGrid, f_low, f_upper):
+    """Nodes f [Hz] of one detector's product grid and sqrt(4 Omega) f^(7/6) at noise_scale 1."""
+    f = jnp.exp(jnp.asarray(grid.u_nodes))
+    # The integral from f_low to f_upper is the one from the grid's start to f_upper
+    # less the one to f_low (both exact in W, see `product_weights`); at f_low =
+    # f_lower the second is exactly zero, and it is zero where f_upper <= f_low. The
+    # weights to f_low depend on the network alone, so under vmap they are computed
+    # once per batch, not once per event.
+    u_low = jnp.maximum(jnp.log(f_low), grid.u_nodes[0])
+    u_up = jnp.log(f_upper)
+    omega = jnp.where(u_up > u_low, product_weights(grid, u_up) - product_weights(grid, u_low), 0.0)
+    # Zero weight outside [f_low, f_upper]: the double where keeps sqrt's derivative
+    # there out of the gradient (inf * 0 would be NaN).
+    inside = omega > 0.0
+    root = jnp.where(inside, jnp.sqrt(jnp.where(inside, omega, 1.0)), 0.0)
+    return f, 2.0 * f ** (7.0 / 6.0) * root
+
+
+# The fields of `Detector` that differ between the detectors of a network, in its order.
+_GEOMETRY = ("longitude", "latitude", "gamma", "zeta", "noise_scale")
+
+
 def whitened_strain(ev: SourceParams, net: Network, earth_rotation: bool = True):
     """Whitened strains of one event in every detector, complex (n_det, n_freq).
 
     The grid follows the event's f_upper but is held fixed under differentiation (the
-    derivative of the cut-off is dropped, the usual Fisher convention).
+    derivative of the cut-off is dropped, the usual Fisher convention). With the product
+    rule the detectors run as one ``vmap`` over their stacked geometry and grids.
     """
     f_up = jax.lax.stop_gradient(f_lso(ev))
-    rows = []
-    for k, det in enumerate(net.detectors):
-        f, weight = detector_grid(net, k, f_up)
-        rows.append(weight * strain(ev, det, f, earth_rotation))
-    return jnp.stack(rows)
+    if net.grids is None:
+        rows = []
+        for k, det in enumerate(net.detectors):
+            f, weight = detector_grid(net, k, f_up)
+            rows.append(weight * strain(ev, det, f, earth_rotation))
+        return jnp.stack(rows)
+    first = net.detectors[0]
+
+    def one(grid, geometry):
+        lon, lat, gamma, zeta, scale = geometry
+        # Only the geometry enters `strain`; the noise enters through `grid`.
+        det = Detector(first.name, lon, lat, gamma, zeta, first.noise, scale)
+        f, root = _product_root(grid, net.f_low, f_up)
+        return root / scale * strain(ev, det, f, earth_rotation)
+
+    geometry = tuple(
+        jnp.stack([jnp.asarray(getattr(d, a), dtype=float) for d in net.detectors]) for a in _GEOMETRY
+    )
+    return jax.vmap(one)(net.grids, geometry)
 
 
 def _snr2_one(ev, net, earth_rotation):

@@ -15,7 +15,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from jaxsiren.design import Design, PopulationSample, forecast
 
@@ -120,6 +119,7 @@ def optimise(
 ) -> dict:
     """Minimise sigma(H0)/H0 over `knobs` from `n_starts` starts (the current design and
     points spread over the box); returns every start's result and the best."""
+    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
 
     def objective(u, _):
         return forecast(with_values(design, knobs, _to_box(u, knobs)), sample, tau=tau).sigma_H0_over_H0
@@ -164,6 +164,7 @@ def sigma_v_for(
 ) -> dict:
     """The sigma_v at which sigma(H0)/H0 = `target` (optimistix bisection on ln sigma_v),
     with dsigma(H0)/dsigma_v there; NaN if the target is outside what the bounds reach."""
+    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
 
     def at(sv):
         return forecast(eqx.tree_at(lambda d: d.sigma_v, design, sv), sample, tau=tau).sigma_H0_over_H0

@@ -11,6 +11,7 @@ from importlib import resources
 from pathlib import Path
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -217,6 +218,8 @@ class ProductGrid(eqx.Module):
     """∫ W (1 - s) du from the start of the point's own cell to each u_fine (0 at nodes)."""
     cum_right: np.ndarray
     """∫ W s du from the start of the point's own cell to each u_fine (0 at nodes)."""
+    below: np.ndarray
+    """(n_panel + 1, n): row p holds the quadratic weights of the whole panels below panel p."""
 
 
 def product_grid(curve: NoiseCurve, u_lo: float, u_hi: float, n: int) -> ProductGrid:
@@ -262,6 +265,14 @@ def product_grid(curve: NoiseCurve, u_lo: float, u_hi: float, n: int) -> Product
     bad = quad.min(axis=1) < 0
     linear = np.stack([lin_l[0::2], lin_r[0::2] + lin_l[1::2], lin_r[1::2]], axis=1)
     quad[bad] = linear[bad]
+    # Row p: panels i < p. A node is shared by at most two panels (the first node of
+    # panel i and the last of panel i-1), added in that order.
+    n_panel = (n - 1) // 2
+    below = np.zeros((n_panel + 1, n))
+    for p in range(1, n_panel + 1):
+        q = quad * (np.arange(n_panel) < p)[:, None]
+        below[p, 0::2] = np.concatenate([q[:, 0], [0.0]]) + np.concatenate([[0.0], q[:, 2]])
+        below[p, 1::2] = q[:, 1]
     return ProductGrid(
         u_nodes=nodes,
         u_fine=fine,
@@ -271,39 +282,68 @@ def product_grid(curve: NoiseCurve, u_lo: float, u_hi: float, n: int) -> Product
         lin_right=lin_r,
         cum_left=cum_l,
         cum_right=cum_r,
+        below=below,
     )
+
+
+def stack_grids(grids) -> ProductGrid:
+    """Several `ProductGrid` of the same node count as one, each array with a leading axis
+    (one row per grid), so that one ``vmap`` integrates every detector of a network.
+
+    The per-table-point arrays differ in length between curves; shorter ones are padded
+    past their last node (u_fine continues upwards, W flat, running sums 0), which
+    `product_weights` never reaches: a cut at or beyond the last node takes every panel.
+    """
+    grids = list(grids)
+    if len({g.u_nodes.shape[0] for g in grids}) != 1:
+        raise ValueError("stacked product grids must have the same number of nodes")
+    m = max(g.u_fine.shape[0] for g in grids)
+
+    def padded(g: ProductGrid) -> ProductGrid:
+        k = m - g.u_fine.shape[0]
+        return ProductGrid(
+            u_nodes=g.u_nodes,
+            u_fine=np.concatenate([g.u_fine, g.u_fine[-1] + np.arange(1.0, k + 1.0)]),
+            lw_fine=np.concatenate([g.lw_fine, np.full(k, g.lw_fine[-1])]),
+            quad=g.quad,
+            lin_left=g.lin_left,
+            lin_right=g.lin_right,
+            cum_left=np.concatenate([g.cum_left, np.zeros(k)]),
+            cum_right=np.concatenate([g.cum_right, np.zeros(k)]),
+            below=g.below,
+        )
+
+    return jax.tree.map(lambda *xs: np.stack(xs), *[padded(g) for g in grids])
 
 
 def product_weights(grid: ProductGrid, u_cut):
     """Omega_k, shape (n,), of `ProductGrid` for an upper cut-off u_cut = ln f_cut.
 
-    Whole panels below the cut: quadratic weights; the panel holding the cut: linear
-    weights with the exact partial integral; above: zero.
+    Whole panels below the cut: quadratic weights (one row of `ProductGrid.below`); the
+    panel holding the cut: linear weights with the exact partial integral; above: zero.
+    Only the (at most four) weights of the cut panel are computed per call, which keeps
+    the per-event program small (it is inlined into every SNR and Fisher program).
     """
     x, fine, lw = (jnp.asarray(a) for a in (grid.u_nodes, grid.u_fine, grid.lw_fine))
     n, m = x.shape[0], fine.shape[0]
-    n_panel = (n - 1) // 2
     u = jnp.clip(u_cut, x[0], x[-1])
     everything = u >= x[-1]
-    c = jnp.clip(jnp.searchsorted(x, u, side="right") - 1, 0, n - 2)
-    p = jnp.where(everything, n_panel, c // 2)
-    # Quadratic part: panels i < p.
-    q = jnp.asarray(grid.quad) * (jnp.arange(n_panel) < p)[:, None]
-    even = jnp.concatenate([q[:, 0], jnp.zeros(1)]) + jnp.concatenate([jnp.zeros(1), q[:, 2]])
-    quad_w = jnp.zeros(n).at[0::2].set(even).at[1::2].set(q[:, 1])
-    # Linear part: the cells of panel p up to the cut, the cut cell exactly.
-    j = jnp.clip(jnp.searchsorted(fine, u, side="right") - 1, 0, m - 2)
+    c = jnp.clip(jnp.searchsorted(x, u, side="right", method="compare_all") - 1, 0, n - 2)
+    p = jnp.where(everything, (n - 1) // 2, c // 2)
+    # The cut cell c, whole up to the table point fine[j] <= u (running sums) plus the
+    # exact partial integral from fine[j] to u; fine[j] lies in cell c (nodes are in fine).
+    j = jnp.clip(jnp.searchsorted(fine, u, side="right", method="compare_all") - 1, 0, m - 2)
     slope = (lw[j + 1] - lw[j]) / (fine[j + 1] - fine[j])
-    part_l, part_r = _linear_pieces(x, fine[j], u, lw[j], lw[j] + slope * (u - fine[j]), jnp)
-    cut_l = jnp.asarray(grid.cum_left)[j] + part_l
-    cut_r = jnp.asarray(grid.cum_right)[j] + part_r
-    k = jnp.arange(n - 1)
-    in_panel = (k >= 2 * p) & ~everything
-    i_l = jnp.where(
-        in_panel & (k < c), jnp.asarray(grid.lin_left), jnp.where(in_panel & (k == c), cut_l, 0.0)
-    )
-    i_r = jnp.where(
-        in_panel & (k < c), jnp.asarray(grid.lin_right), jnp.where(in_panel & (k == c), cut_r, 0.0)
-    )
-    lin_w = jnp.concatenate([i_l, jnp.zeros(1)]) + jnp.concatenate([jnp.zeros(1), i_r])
-    return quad_w + lin_w
+    h = x[c + 1] - x[c]
+    s_a, s_b = (fine[j] - x[c]) / h, (u - x[c]) / h
+    m0, m1, _ = _exp_poly_moments(u - fine[j], lw[j], lw[j] + slope * (u - fine[j]), jnp)
+    s_int = s_a * m0 + (s_b - s_a) * m1
+    cut_l = jnp.asarray(grid.cum_left)[j] + (m0 - s_int)
+    cut_r = jnp.asarray(grid.cum_right)[j] + s_int
+    # The panel's first cell, whole, when the cut is in its second (c odd).
+    whole = (c % 2 == 1) & ~everything
+    k = jnp.arange(n)
+    prev_l, prev_r = jnp.asarray(grid.lin_left)[c - 1], jnp.asarray(grid.lin_right)[c - 1]
+    left = jnp.where((k == c) & ~everything, cut_l, jnp.where(whole & (k == c - 1), prev_l, 0.0))
+    right = jnp.where((k == c + 1) & ~everything, cut_r, jnp.where(whole & (k == c), prev_r, 0.0))
+    return jnp.asarray(grid.below)[p] + (left + right)

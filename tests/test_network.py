@@ -14,6 +14,8 @@ import jaxsiren as js
 from jaxsiren.constants import MPC_S, MSUN_S, SIDEREAL_DAY_S
 
 network_module = importlib.import_module("jaxsiren.network")
+psd = importlib.import_module("jaxsiren.psd")
+waveform = importlib.import_module("jaxsiren.waveform")
 
 
 def pole_detector(curve):
@@ -143,9 +145,42 @@ def test_float64_guard_names_the_line():
 def test_named_networks(net_et, net_etce):
     assert net_et.n_det == 3 and net_etce.n_det == 5
     assert [d.name for d in net_etce.detectors] == ["ET1", "ET2", "ET3", "CE-USA", "CE-AUS"]
-    # The three ET interferometers share one grid object (built once).
-    assert net_et.grids[0] is net_et.grids[1] is net_et.grids[2]
+    # One grid per detector, stacked (leading axis: detector); ET's three are the same curve's.
+    assert net_etce.grids.u_nodes.shape == (5, net_etce.n_freq)
+    np.testing.assert_array_equal(net_et.grids.below[0], net_et.grids.below[2])
     assert network_module.DEFAULT_N_FREQ == net_et.n_freq
+
+
+def test_stacked_detectors_equal_one_by_one(net_etce, cosmo):
+    # whitened_strain runs the five detectors as one vmap over stacked (and, for CE's
+    # shorter table, padded) grids. Against each detector's own unpadded grid, integrated
+    # one detector at a time, the arithmetic is the same up to evaluation order: moduli
+    # agree to 1e-13 of the largest; the phases (up to ~1e7 rad at a few Hz, whose float64
+    # spacing is ~2e-9 rad) to ~1e-8, so the complex values are compared at 1e-7. The
+    # cut points cover whole, partial and empty panels.
+    z = np.array([0.05, 0.6, 3.0])
+    ev = js.SourceParams(
+        mc=1.2 * (1 + z),
+        eta=0.24,
+        dl=np.asarray(js.luminosity_distance(cosmo, z)),
+        theta=1.1,
+        phi=0.4,
+        psi=2.0,
+        v=0.7,
+        tc=5000.0,
+    )
+    for i in range(3):
+        one = jax.tree.map(lambda x, i=i: jnp.broadcast_to(x, z.shape)[i], ev)
+        hw = network_module.whitened_strain(one, net_etce)
+        f_up = network_module.f_lso(one)
+        for k, det in enumerate(net_etce.detectors):
+            grid = psd.product_grid(det.noise, np.log(net_etce.f_lower), np.log(4096.0), net_etce.n_freq)
+            f = np.exp(grid.u_nodes)
+            omega = psd.product_weights(grid, jnp.log(f_up))
+            ref = 2.0 * f ** (7 / 6) * jnp.sqrt(omega) * waveform.strain(one, det, f)
+            scale = float(jnp.max(jnp.abs(ref)))
+            np.testing.assert_allclose(jnp.abs(hw[k]), jnp.abs(ref), rtol=0, atol=1e-13 * scale)
+            np.testing.assert_allclose(hw[k], ref, rtol=0, atol=1e-7 * scale)
 
 
 def test_f_low_is_a_differentiable_lower_limit(cosmo):

@@ -1,0 +1,57 @@
+"""How jaxsiren's programs are compiled: `jit`, an `eqx.filter_jit` with per-program options.
+
+On the CPU, XLA's newer MLIR fusion emitters spend ~40% more compile time on our
+programs (elementwise strains over events x detectors x frequencies) than the classic
+emitters, for the same run time and bit-identical results (measured on the (d_L, v)
+Fisher program of ET+CE: 1.06 s against 0.65 s to compile; 8 and 256 events per chunk
+run equally fast). The option is given per program (``jax.jit(compiler_options=...)``),
+so no global JAX state changes and a user's own programs are untouched. It is applied
+only where the default backend is the CPU and only if this XLA knows it (checked once
+by compiling a one-operation program); elsewhere `jit` is plain `eqx.filter_jit`.
+"""
+
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def _cpu_options_supported() -> bool:
+    try:
+        jax.jit(jnp.negative, compiler_options=CPU_COMPILER_OPTIONS).lower(1.0).compile()
+    except Exception:  # an XLA without the option: "No such compile option"
+        return False
+    return True
+
+
+def compiler_options() -> dict:
+    """The options jaxsiren compiles with on the current default backend."""
+    if jax.default_backend() == "cpu" and _cpu_options_supported():
+        return dict(CPU_COMPILER_OPTIONS)
+    return {}
+
+
+def jit(fun=None, **jit_kwargs):
+    """`eqx.filter_jit(fun, **jit_kwargs)` that compiles with `compiler_options()`.
+
+    Usable as ``@jit`` or ``jit(fun)``. The backend is looked up at the first call, not at
+    import (looking it up would start JAX's runtime).
+    """
+    if fun is None:
+        return functools.partial(jit, **jit_kwargs)
+    versions = {}
+
+    @functools.wraps(fun)
+    def call(*args, **kwargs):
+        options = compiler_options()
+        key = tuple(sorted(options.items()))
+        if key not in versions:
+            extra = {"compiler_options": options} if options else {}
+            versions[key] = eqx.filter_jit(fun, **jit_kwargs, **extra)
+        return versions[key](*args, **kwargs)
+
+    return call
