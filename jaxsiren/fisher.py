@@ -18,7 +18,7 @@ from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
-from jaxsiren.network import Network, as_batch, whitened_strain
+from jaxsiren.network import Network, as_batch, vmap_detectors, whitened_strain
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
@@ -72,11 +72,21 @@ def with_parameters(ev: SourceParams, wrt: tuple[str, ...], values) -> SourcePar
     return ev
 
 
-def event_fisher(ev: SourceParams, net: Network, wrt: tuple[str, ...], earth_rotation: bool = True):
-    """The (k, k) Fisher matrix of one event (scalar fields) over `wrt`: pure, for vmap/grad."""
+def event_fisher(
+    ev: SourceParams,
+    net: Network,
+    wrt: tuple[str, ...],
+    earth_rotation: bool = True,
+    vmap_detectors: bool = False,
+):
+    """The (k, k) Fisher matrix of one event (scalar fields) over `wrt`: pure, for vmap/grad.
+
+    `vmap_detectors`: see `jaxsiren.network.whitened_strain` (same result to rounding).
+    """
 
     def strains(theta):
-        return whitened_strain(with_parameters(ev, wrt, theta), net, earth_rotation).reshape(-1)
+        ev_theta = with_parameters(ev, wrt, theta)
+        return whitened_strain(ev_theta, net, earth_rotation, vmap_detectors).reshape(-1)
 
     jac = jax.jacfwd(strains)(parameter_values(ev, wrt))  # complex (n_det * n_freq, k)
     fim = jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))
@@ -86,7 +96,8 @@ def event_fisher(ev: SourceParams, net: Network, wrt: tuple[str, ...], earth_rot
 
 def _fisher_chunk(ev, shared):
     net, wrt, earth_rotation = shared
-    return jax.vmap(lambda e: event_fisher(e, net, wrt, earth_rotation))(ev)
+    by_vmap = vmap_detectors(ev)
+    return jax.vmap(lambda e: event_fisher(e, net, wrt, earth_rotation, by_vmap))(ev)
 
 
 def fisher_matrix(

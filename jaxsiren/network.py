@@ -49,10 +49,8 @@ class Network(eqx.Module):
 
     detectors: tuple[Detector, ...]
     grids: ProductGrid | None
-    """The product-integration grids of the detectors stacked (leading axis: detector, in
-    order; `jaxsiren.psd.stack_grids`), so one ``vmap`` over the detectors computes every
-    strain: a network compiles one strain program, not one per detector. None for
-    rule="simpson"."""
+    """The product-integration grid of each noise curve in the network, stacked (leading
+    axis: curve; `jaxsiren.psd.stack_grids`); None for rule="simpson"."""
     f_low: float
     """Lower limit of the inner products [Hz], >= f_lower: a float leaf (a design knob,
     differentiable). The integral starts there exactly, inside the grid laid from f_lower."""
@@ -62,6 +60,8 @@ class Network(eqx.Module):
     n_freq: int = eqx.field(static=True)
     """Quadrature nodes per detector (and event)."""
     rule: str = eqx.field(static=True)
+    grid_of: tuple[int, ...] = eqx.field(static=True)
+    """Per detector, the row of its noise curve's grid in `grids` (ET's three share one)."""
 
     def __init__(
         self,
@@ -84,13 +84,14 @@ class Network(eqx.Module):
         self.detectors = tuple(detectors)
         self.name, self.f_lower, self.n_freq, self.rule = name, float(f_lower), int(n_freq), rule
         self.f_low = float(f_lower)
+        curves: dict[int, int] = {}  # id of a noise curve -> its row in the stacked grids
+        self.grid_of = tuple(curves.setdefault(id(d.noise), len(curves)) for d in self.detectors)
         if rule == "product":
-            cache = {}
-            for d in self.detectors:  # detectors of one noise curve share one grid
-                if id(d.noise) not in cache:
-                    u_lo, u_hi = math.log(f_lower), math.log(f_grid_max)
-                    cache[id(d.noise)] = product_grid(d.noise, u_lo, u_hi, n_freq)
-            self.grids = stack_grids(cache[id(d.noise)] for d in self.detectors)
+            first = {row: d for d, row in zip(self.detectors, self.grid_of, strict=True)}
+            u_lo, u_hi = math.log(f_lower), math.log(f_grid_max)
+            self.grids = stack_grids(
+                product_grid(first[row].noise, u_lo, u_hi, n_freq) for row in range(len(curves))
+            )
         else:
             self.grids = None
 
@@ -163,7 +164,7 @@ def detector_grid(net: Network, k: int, f_upper):
     """
     det = net.detectors[k]
     if net.grids is not None:
-        grid = jax.tree.map(lambda x: x[k], net.grids)
+        grid = jax.tree.map(lambda x: x[net.grid_of[k]], net.grids)
         f, root = _product_root(grid, net.f_low, f_upper)
         return f, root / det.noise_scale
     lo = jnp.maximum(jnp.log(net.f_low), det.noise.log_f[0])
@@ -191,19 +192,27 @@ def _product_root(grid: ProductGrid, f_low, f_upper):
     return f, 2.0 * f ** (7.0 / 6.0) * root
 
 
+# Chunks of at most this many events compute the detectors as one ``vmap`` (a smaller
+# program: ~35% less compile time); larger ones unroll them, which runs ~15% faster on
+# the CPU (ET+CE (d_L, v) Fisher, 256 events per chunk). The two agree to rounding.
+VMAP_DETECTORS_MAX_CHUNK = 64
+
 # The fields of `Detector` that differ between the detectors of a network, in its order.
 _GEOMETRY = ("longitude", "latitude", "gamma", "zeta", "noise_scale")
 
 
-def whitened_strain(ev: SourceParams, net: Network, earth_rotation: bool = True):
+def whitened_strain(
+    ev: SourceParams, net: Network, earth_rotation: bool = True, vmap_detectors: bool = False
+):
     """Whitened strains of one event in every detector, complex (n_det, n_freq).
 
     The grid follows the event's f_upper but is held fixed under differentiation (the
     derivative of the cut-off is dropped, the usual Fisher convention). With the product
-    rule the detectors run as one ``vmap`` over their stacked geometry and grids.
+    rule, ``vmap_detectors=True`` computes the detectors as one ``vmap`` over their
+    stacked geometry and grids (compiles faster; see `VMAP_DETECTORS_MAX_CHUNK`).
     """
     f_up = jax.lax.stop_gradient(f_lso(ev))
-    if net.grids is None:
+    if net.grids is None or not vmap_detectors:
         rows = []
         for k, det in enumerate(net.detectors):
             f, weight = detector_grid(net, k, f_up)
@@ -218,20 +227,27 @@ def whitened_strain(ev: SourceParams, net: Network, earth_rotation: bool = True)
         f, root = _product_root(grid, net.f_low, f_up)
         return root / scale * strain(ev, det, f, earth_rotation)
 
+    grids = jax.tree.map(lambda x: x[np.asarray(net.grid_of)], net.grids)
     geometry = tuple(
         jnp.stack([jnp.asarray(getattr(d, a), dtype=float) for d in net.detectors]) for a in _GEOMETRY
     )
-    return jax.vmap(one)(net.grids, geometry)
+    return jax.vmap(one)(grids, geometry)
 
 
-def _snr2_one(ev, net, earth_rotation):
-    hw = whitened_strain(ev, net, earth_rotation)
+def vmap_detectors(chunk) -> bool:
+    """Whether a chunk program of this event batch computes its detectors as one vmap."""
+    return jax.tree.leaves(chunk)[0].shape[0] <= VMAP_DETECTORS_MAX_CHUNK
+
+
+def _snr2_one(ev, net, earth_rotation, vmap_dets=False):
+    hw = whitened_strain(ev, net, earth_rotation, vmap_dets)
     return jnp.sum(hw.real**2 + hw.imag**2, axis=-1)
 
 
 def _snr2_chunk(ev, shared):
     net, earth_rotation = shared
-    return jax.vmap(lambda e: _snr2_one(e, net, earth_rotation))(ev)
+    by_vmap = vmap_detectors(ev)
+    return jax.vmap(lambda e: _snr2_one(e, net, earth_rotation, by_vmap))(ev)
 
 
 def as_batch(ev: SourceParams) -> tuple[SourceParams, tuple[int, ...]]:

@@ -328,11 +328,11 @@ def product_weights(grid: ProductGrid, u_cut):
     n, m = x.shape[0], fine.shape[0]
     u = jnp.clip(u_cut, x[0], x[-1])
     everything = u >= x[-1]
-    c = jnp.clip(jnp.searchsorted(x, u, side="right", method="compare_all") - 1, 0, n - 2)
+    c = jnp.clip(jnp.searchsorted(x, u, side="right") - 1, 0, n - 2)
     p = jnp.where(everything, (n - 1) // 2, c // 2)
     # The cut cell c, whole up to the table point fine[j] <= u (running sums) plus the
     # exact partial integral from fine[j] to u; fine[j] lies in cell c (nodes are in fine).
-    j = jnp.clip(jnp.searchsorted(fine, u, side="right", method="compare_all") - 1, 0, m - 2)
+    j = jnp.clip(jnp.searchsorted(fine, u, side="right") - 1, 0, m - 2)
     slope = (lw[j + 1] - lw[j]) / (fine[j + 1] - fine[j])
     h = x[c + 1] - x[c]
     s_a, s_b = (fine[j] - x[c]) / h, (u - x[c]) / h

@@ -1,4 +1,5 @@
 import importlib
+import itertools
 import math
 import subprocess
 import sys
@@ -145,19 +146,20 @@ def test_float64_guard_names_the_line():
 def test_named_networks(net_et, net_etce):
     assert net_et.n_det == 3 and net_etce.n_det == 5
     assert [d.name for d in net_etce.detectors] == ["ET1", "ET2", "ET3", "CE-USA", "CE-AUS"]
-    # One grid per detector, stacked (leading axis: detector); ET's three are the same curve's.
-    assert net_etce.grids.u_nodes.shape == (5, net_etce.n_freq)
-    np.testing.assert_array_equal(net_et.grids.below[0], net_et.grids.below[2])
+    # One grid per noise curve, stacked; ET's three interferometers share the first.
+    assert net_etce.grids.u_nodes.shape == (2, net_etce.n_freq)
+    assert net_etce.grid_of == (0, 0, 0, 1, 1) and net_et.grid_of == (0, 0, 0)
     assert network_module.DEFAULT_N_FREQ == net_et.n_freq
 
 
 def test_stacked_detectors_equal_one_by_one(net_etce, cosmo):
-    # whitened_strain runs the five detectors as one vmap over stacked (and, for CE's
-    # shorter table, padded) grids. Against each detector's own unpadded grid, integrated
-    # one detector at a time, the arithmetic is the same up to evaluation order: moduli
-    # agree to 1e-13 of the largest; the phases (up to ~1e7 rad at a few Hz, whose float64
-    # spacing is ~2e-9 rad) to ~1e-8, so the complex values are compared at 1e-7. The
-    # cut points cover whole, partial and empty panels.
+    # whitened_strain reads each detector's grid from the stacked (for CE's shorter table,
+    # padded) grids, and with vmap_detectors runs the five detectors as one vmap. Against
+    # each detector's own unpadded grid, integrated one detector at a time, the arithmetic
+    # is the same up to evaluation order: moduli agree to 1e-13 of the largest; the phases
+    # (up to ~1e7 rad at a few Hz, whose float64 spacing is ~2e-9 rad) to ~1e-8, so the
+    # complex values are compared at 1e-7. The cut points cover whole, partial and empty
+    # panels.
     z = np.array([0.05, 0.6, 3.0])
     ev = js.SourceParams(
         mc=1.2 * (1 + z),
@@ -171,9 +173,9 @@ def test_stacked_detectors_equal_one_by_one(net_etce, cosmo):
     )
     for i in range(3):
         one = jax.tree.map(lambda x, i=i: jnp.broadcast_to(x, z.shape)[i], ev)
-        hw = network_module.whitened_strain(one, net_etce)
+        hws = [network_module.whitened_strain(one, net_etce, vmap_detectors=b) for b in (False, True)]
         f_up = network_module.f_lso(one)
-        for k, det in enumerate(net_etce.detectors):
+        for (k, det), hw in itertools.product(enumerate(net_etce.detectors), hws):
             grid = psd.product_grid(det.noise, np.log(net_etce.f_lower), np.log(4096.0), net_etce.n_freq)
             f = np.exp(grid.u_nodes)
             omega = psd.product_weights(grid, jnp.log(f_up))
