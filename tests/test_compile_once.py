@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import jaxsiren as js
+from jaxsiren._chunks import as_traced
 
 COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
 _EVENTS: list[str] = []
@@ -102,3 +103,25 @@ def test_small_batches_share_a_few_programs(pool, net_et_small):
         for m in (10, 13, 16):
             js.snr(take(pool, 0, m), net_et_small)
     assert n[0] == 0
+
+
+def test_cpu_compiler_options_change_no_number(pool, net_et_small):
+    # jaxsiren compiles its programs with per-program CPU options (jaxsiren._compile): a
+    # compile-time choice of XLA's code generator, which must not change a single bit of
+    # the result against the same program compiled with XLA's defaults.
+    import importlib
+
+    compile_module = importlib.import_module("jaxsiren._compile")
+    network_module = importlib.import_module("jaxsiren.network")
+    fisher_module = importlib.import_module("jaxsiren.fisher")
+    if jax.default_backend() == "cpu":
+        assert compile_module.compiler_options() == compile_module.CPU_COMPILER_OPTIONS
+    ev = take(pool, 0, 16)
+    for program, shared in (
+        (network_module._snr_chunk, (net_et_small, True)),
+        (fisher_module._fisher_chunk, (net_et_small, ("dl", "v", "psi"), True)),
+    ):
+        shared = as_traced(shared)
+        ours = compile_module.jit(program)(ev, shared)
+        plain = eqx.filter_jit(program)(ev, shared)
+        np.testing.assert_array_equal(np.asarray(ours), np.asarray(plain))
