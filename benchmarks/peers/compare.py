@@ -62,6 +62,8 @@ def main():
     ]
     for label, peer in peers:
         lines += agreement_rows(ours, peer, label)
+    if len(peers) == 2:  # the peers against each other: what two independent codes differ by
+        lines += agreement_rows(peers[1][1], peers[0][1], "GWFAST against gwbench")
     lines += [
         "",
         "Speed: seconds per event after compilation, Earth rotation on, same machine, one run",
@@ -82,7 +84,17 @@ def main():
             f"| {label} | {p['snr']:.2e} ({ratio['snr']:.0f}x) | {p['fisher_dl_v']:.2e} "
             f"({ratio['fisher_dl_v']:.0f}x) | {p['fisher_full']:.2e} ({ratio['fisher_full']:.0f}x) |"
         )
-    lines += ["", "(In brackets: the peer's time over jaxsiren's.)", END]
+    lines += [
+        "",
+        "(In brackets: the peer's time over jaxsiren's.)",
+        "",
+        "With Earth rotation, both peers date each frequency by the 3.5PN t(f) of",
+        "arXiv:0907.0700 Eq. 3.8b; jaxsiren uses the paper's Newtonian t(f) (Sec. 2.1). That is",
+        "the whole of the larger rotation-on differences: with the 3.5PN t(f) substituted into",
+        "jaxsiren (a one-off check, 2026-12-16), the SNRs agree to 1.5e-5 (gwbench) and 4.7e-5",
+        "(GWFAST, which also turns the Earth once per 86400 s) at most.",
+        END,
+    ]
     text = README.read_text()
     if BEGIN in text:
         head, rest = text.split(BEGIN, 1)

@@ -12,9 +12,10 @@ FisherMatr computes all 11 TaylorF2 parameters (Mc, eta, dL, theta, phi, iota, p
 tcoal, Phicoal, chi1z, chi2z), so the (d_L, v) timing is that call's; the block is
 (dL [Gpc], iota) converted to (d_L [Mpc], v = cos iota).
 
-Known convention differences (physics_facts.md 1.5, 5): GWFAST turns the Earth by 2 pi per
-86400 s (jaxsiren: per sidereal day, 86164.09 s) and interpolates S_n linearly in the table
-(jaxsiren: log-log); both enter the Earth-rotation-on numbers only at ~1e-4.
+Known convention differences: with Earth rotation, GWFAST dates each frequency by the 3.5PN
+t(f) of arXiv:0907.0700 Eq. 3.8b (TaylorF2_RestrictedPN.tau_star; jaxsiren and the paper:
+the Newtonian t(f)) and turns the Earth by 2 pi per 86400 s (jaxsiren: per sidereal day);
+it interpolates S_n linearly in the table (jaxsiren: log-log).
 """
 
 import argparse
