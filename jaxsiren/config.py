@@ -177,6 +177,9 @@ class Configuration:
     """A gamma-ray instrument (`INSTRUMENTS`)."""
     local_rate: float = 300.0
     """Local BNS merger rate [Gpc^-3 yr^-1] (rates only; Nitz & Dal Canton 2021 fiducial)."""
+    implied_prior_sources: int = 16_384
+    """Sources drawn to compute the prior "implied" (default: `jaxsiren.rates.IMPLIED_PRIOR_SOURCES`);
+    fewer make a faster, noisier prior (`reproduce --fast` uses 2048)."""
 
     def __post_init__(self):
         def bad(field, allowed):
@@ -247,6 +250,9 @@ class Configuration:
             or not (0 < self.local_rate <= 1e5)
         ):
             raise bad("local_rate", "a number in (0, 100000] [Gpc^-3 yr^-1]")
+        n = self.implied_prior_sources
+        if not isinstance(n, int) or isinstance(n, bool) or not (256 <= n <= 10**7):
+            raise bad("implied_prior_sources", "an integer in [256, 10000000]")
 
     @property
     def threshold(self) -> float:

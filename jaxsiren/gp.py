@@ -35,6 +35,7 @@ import numpy as np
 import tinygp
 
 from jaxsiren._checks import require_x64
+from jaxsiren._compile import jit
 from jaxsiren.constants import C_KM_S
 
 KERNELS = {
@@ -371,25 +372,37 @@ class Reconstruction(eqx.Module):
 def reconstruct(fit: GPFit, z_grid, derivative: bool = True) -> Reconstruction:
     """Predict f (and f') on `z_grid` in the data's units, with the joint covariance."""
     zg = jnp.asarray(z_grid, dtype=float)
+    mu, cov = _predict(
+        fit.log_amp, fit.log_scale, fit.z, fit.sigma, fit.y, fit.is_derivative, zg, jnp.asarray(fit.scale),
+        fit.kernel, fit.mean, derivative,
+    )  # fmt: skip
     m = zg.shape[0]
-    gp = _build(fit.log_amp, fit.log_scale, fit.z, fit.sigma, fit.kernel, True, fit.is_derivative)
+    return Reconstruction(z=zg, f=mu[:m], df=mu[m:], cov=cov)
+
+
+@jit
+def _predict(log_amp, log_scale, z, sigma, y, flags, zg, scale, kernel, mean, derivative):
+    """(mean, covariance) of (f, f') on zg, in data units: one compiled program (called
+    eagerly, tinygp's conditioning would be hundreds of small ones, compiled every run)."""
+    m = zg.shape[0]
+    gp = _build(log_amp, log_scale, z, sigma, kernel, True, flags)
     if derivative:
         x_test = (jnp.concatenate([zg, zg]), jnp.concatenate([jnp.zeros(m, bool), jnp.ones(m, bool)]))
     else:
         x_test = (zg, jnp.zeros(m, bool))
     # A tiny predictive diagonal (tinygp's default is sqrt(eps) ~ 1.5e-8, white noise that
     # would swamp finite differences of posterior draws); 1e-12 keeps the matrix PD.
-    cond = gp.condition(fit.y, x_test, diag=1e-12 * jnp.exp(2 * fit.log_amp)).gp
+    cond = gp.condition(y, x_test, diag=1e-12 * jnp.exp(2 * log_amp)).gp
     mu, cov = cond.loc, cond.covariance
     if not derivative:
         mu = jnp.concatenate([mu, jnp.zeros(m)])
         cov = jax.scipy.linalg.block_diag(cov, jnp.zeros((m, m)))
-    mu, cov = mu * fit.scale, cov * fit.scale**2
-    if fit.mean is not None:
-        mean_f = fit.mean(zg)
-        mean_df = jax.vmap(jax.grad(lambda x: fit.mean(x)))(zg)
+    mu, cov = mu * scale, cov * scale**2
+    if mean is not None:
+        mean_f = mean(zg)
+        mean_df = jax.vmap(jax.grad(lambda x: mean(x)))(zg)
         mu = mu + jnp.concatenate([mean_f, mean_df])
-    return Reconstruction(z=zg, f=mu[:m], df=mu[m:], cov=cov)
+    return mu, cov
 
 
 def _hubble(stacked, z):
@@ -408,6 +421,7 @@ class HubbleReconstruction(eqx.Module):
     """(M, M) covariance of H across the grid."""
 
 
+@jit
 def hubble_from_distances(rec: Reconstruction) -> HubbleReconstruction:
     """H(z) = c(1+z)^2/((1+z) d_L' - d_L) with linear error propagation (jacfwd), d_L in Mpc."""
     stacked = jnp.concatenate([rec.f, rec.df])

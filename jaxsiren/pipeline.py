@@ -130,7 +130,8 @@ def _simulation_arguments(cfg: Configuration, batch_size: int) -> dict:
     if pair is None:
         analysis, drawn = priors_of(cfg)
     else:
-        analysis = joint_rates_of(cfg).prior if cfg.prior == "implied" else priors_of(cfg)[0]
+        implied = cfg.prior == "implied"
+        analysis = joint_rates_of(cfg, cfg.implied_prior_sources).prior if implied else priors_of(cfg)[0]
         drawn = FlatPrior()
     return dict(
         network=network_of(cfg),

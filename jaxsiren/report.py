@@ -48,6 +48,7 @@ class Settings:
         self.gp_starts = 1 if fast else 4
         self.rate_sources = 2048 if fast else 32768  # sources behind each joint-rate estimate
         self.rate_cases = RATE_CASES[-4:-2] if fast else RATE_CASES  # fast: ET+CE, power-law jet
+        self.implied_prior_sources = 2048 if fast else 16_384  # behind each implied jet prior
         for k, v in overrides.items():
             if not hasattr(self, k):
                 raise ValueError(f"unknown setting {k!r}")
@@ -167,7 +168,9 @@ def reproduce(
                 figures.append(str(p.relative_to(out)))
 
     def cfg_of(name, s=seed):
-        return preset(name).replace(n_events=st.n_events, seed=s)
+        return preset(name).replace(
+            n_events=st.n_events, seed=s, implied_prior_sources=st.implied_prior_sources
+        )
 
     # 1. Catalogs A-D and the variants of Sec. 5.
     names = list(PAPER_CONFIGS) + sorted(

@@ -92,3 +92,12 @@ def test_the_counterpart_example_loads():
     cfg = config.load_configuration(path)
     assert (cfg.jet, cfg.instrument, cfg.fisher) == ("gaussian-gw170817", "THESEUS-XGIS", "marginalised")
     assert cfg.nuisance_widths == {"theta": 0.0, "phi": 0.0, "tc": 0.01}
+
+
+def test_implied_prior_sources_default_and_range():
+    import importlib
+
+    rates = importlib.import_module("jaxsiren.rates")
+    assert config.Configuration("x").implied_prior_sources == rates.IMPLIED_PRIOR_SOURCES
+    with pytest.raises(ValueError, match="implied_prior_sources"):
+        config.Configuration("x", implied_prior_sources=10)
