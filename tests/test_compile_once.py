@@ -77,6 +77,7 @@ def test_one_compile_for_every_batch_size(pool, net_et_small):
 def test_one_compile_for_detector_angles_and_sigma_v(pool, net_et_small):
     ev = take(pool, 0, 500)
     fim = js.fisher_matrix(ev, net_et_small)
+    js.snr(ev, net_et_small)  # compiled here, so the test does not depend on the order it runs in
     js.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(0.05))
     with count_compiles() as n:
         results = []
