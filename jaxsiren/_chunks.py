@@ -170,7 +170,7 @@ def map_chunks(program, batch, shared, chunk_size: int, mesh: Mesh | None = None
     shared = as_traced(shared)
     if all_concrete((batch, shared)):
         host = jax.tree.map(lambda x: _pad_to(np.asarray(x), n + pad, np), batch)
-        compiled = _jitted(program)
+        compiled = _jitted(program, chunk < DEFAULT_CHUNK)
         outs = [
             compiled(jax.tree.map(lambda x, i=i: x[i * chunk : (i + 1) * chunk], host), shared)
             for i in range(n_chunks)
@@ -204,7 +204,7 @@ def _map_chunks_sharded(program, batch, shared, chunk_size, mesh, n):
             lambda x: _pad_to(np.asarray(x), total, np).reshape(n_dev, per_dev, chunk, *x.shape[1:]), batch
         )
         sharding = NamedSharding(mesh, P(mesh.axis_names[0]))
-        compiled = _sharded(program, mesh, False)
+        compiled = _sharded(program, mesh, False, quick=chunk < DEFAULT_CHUNK)
         steps = []
         for i in range(per_dev):
             step = jax.tree.map(
@@ -236,10 +236,11 @@ def _gathered(x) -> np.ndarray:
 
 
 @functools.cache
-def _sharded(program, mesh: Mesh, traced: bool, chunk: int = 0):
+def _sharded(program, mesh: Mesh, traced: bool, chunk: int = 0, quick: bool = False):
     """`program` under `jax.shard_map` over `mesh`'s event axis, jitted (concrete inputs) or
     as a traceable function whose per-device block runs as `lax.map` over chunks of `chunk`
-    (traced inputs, each chunk rematerialised as in the one-device branch)."""
+    (traced inputs, each chunk rematerialised as in the one-device branch). `quick` as in
+    `_jitted`, so each device compiles what one device would."""
     spec = P(mesh.axis_names[0])
 
     def run(batch, shared):
@@ -258,10 +259,11 @@ def _sharded(program, mesh: Mesh, traced: bool, chunk: int = 0):
             batch, dynamic
         )
 
-    return run if traced else jit(run)
+    return run if traced else jit(run, quick=quick)
 
 
 @functools.cache
-def _jitted(program):
-    """One jitted wrapper per program function (its cache holds the executables)."""
-    return jit(program)
+def _jitted(program, quick: bool = False):
+    """One jitted wrapper per program function (its cache holds the executables); `quick`
+    for chunks of small batches, whose compile time dominates (`jaxsiren._compile`)."""
+    return jit(program, quick=quick)

@@ -8,6 +8,7 @@ run equally fast). The option is given per program (``jax.jit(compiler_options=.
 so no global JAX state changes and a user's own programs are untouched. It is applied
 only where the default backend is the CPU and only if this XLA knows it (checked once
 by compiling a one-operation program); elsewhere `jit` is plain `eqx.filter_jit`.
+``jit(fun, quick=True)`` also skips LLVM's optimisation passes, for small programs.
 """
 
 import functools
@@ -17,37 +18,43 @@ import jax
 import jax.numpy as jnp
 
 CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+QUICK_CPU_COMPILER_OPTIONS = {**CPU_COMPILER_OPTIONS, "xla_backend_optimization_level": 0}
+"""For programs whose compile time dominates their run time (jaxsiren's chunks of fewer than
+256 events: a few interactive events): LLVM without optimisation passes compiles the
+README's ten-line forecast's two programs ~40% faster and runs them ~2x slower (6 ms
+instead of 3 ms for 8 events); results agree with the optimised programs to ~1e-15."""
 
 
 @functools.cache
 def _cpu_options_supported() -> bool:
     try:
-        jax.jit(jnp.negative, compiler_options=CPU_COMPILER_OPTIONS).lower(1.0).compile()
+        jax.jit(jnp.negative, compiler_options=QUICK_CPU_COMPILER_OPTIONS).lower(1.0).compile()
     except Exception:  # an XLA without the option: "No such compile option"
         return False
     return True
 
 
-def compiler_options() -> dict:
-    """The options jaxsiren compiles with on the current default backend."""
+def compiler_options(quick: bool = False) -> dict:
+    """The options jaxsiren compiles with on the current default backend (`quick`: see
+    `QUICK_CPU_COMPILER_OPTIONS`)."""
     if jax.default_backend() == "cpu" and _cpu_options_supported():
-        return dict(CPU_COMPILER_OPTIONS)
+        return dict(QUICK_CPU_COMPILER_OPTIONS if quick else CPU_COMPILER_OPTIONS)
     return {}
 
 
-def jit(fun=None, **jit_kwargs):
-    """`eqx.filter_jit(fun, **jit_kwargs)` that compiles with `compiler_options()`.
+def jit(fun=None, *, quick: bool = False, **jit_kwargs):
+    """`eqx.filter_jit(fun, **jit_kwargs)` that compiles with `compiler_options(quick)`.
 
     Usable as ``@jit`` or ``jit(fun)``. The backend is looked up at the first call, not at
     import (looking it up would start JAX's runtime).
     """
     if fun is None:
-        return functools.partial(jit, **jit_kwargs)
+        return functools.partial(jit, quick=quick, **jit_kwargs)
     versions = {}
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        options = compiler_options()
+        options = compiler_options(quick)
         key = tuple(sorted(options.items()))
         if key not in versions:
             extra = {"compiler_options": options} if options else {}

@@ -126,3 +126,18 @@ def test_cpu_compiler_options_change_no_number(pool, net_et_small):
         ours = compile_module.jit(program)(ev, shared)
         plain = eqx.filter_jit(program)(ev, shared)
         np.testing.assert_array_equal(np.asarray(ours), np.asarray(plain))
+
+
+def test_small_batches_agree_with_full_chunks(pool, net_et_small):
+    # Batches under 256 events run other programs than full chunks (detectors as one vmap,
+    # compiled without LLVM's optimisation passes, jaxsiren.network and jaxsiren._compile):
+    # the same arithmetic in another order, so the same numbers to rounding. 1e-12
+    # relative leaves 10^3-10^4 ulps for sums over ~10^2 nodes and detectors.
+    small = take(pool, 0, 16)
+    big = take(pool, 0, 300)
+    np.testing.assert_allclose(js.snr(small, net_et_small), js.snr(big, net_et_small)[:16], rtol=1e-12)
+    wrt = ("dl", "v", "psi", "tc")
+    f_small = np.asarray(js.fisher_matrix(small, net_et_small, wrt))
+    f_big = np.asarray(js.fisher_matrix(big, net_et_small, wrt))[:16]
+    scale = np.sqrt(np.einsum("nii,njj->nij", f_big, f_big))  # entries relative to sqrt(F_ii F_jj)
+    np.testing.assert_allclose(f_small / scale, f_big / scale, rtol=0, atol=1e-12)
