@@ -18,7 +18,7 @@ from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
-from jaxsiren.network import Network, as_batch, vmap_detectors, whitened_strain
+from jaxsiren.network import Network, as_batch, detectors_by_vmap, whitened_strain
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
@@ -96,7 +96,7 @@ def event_fisher(
 
 def _fisher_chunk(ev, shared):
     net, wrt, earth_rotation = shared
-    by_vmap = vmap_detectors(ev)
+    by_vmap = detectors_by_vmap(ev)
     return jax.vmap(lambda e: event_fisher(e, net, wrt, earth_rotation, by_vmap))(ev)
 
 

@@ -235,7 +235,7 @@ def whitened_strain(
     return jax.vmap(one)(grids, geometry)
 
 
-def vmap_detectors(chunk) -> bool:
+def detectors_by_vmap(chunk) -> bool:
     """Whether a chunk program of this event batch computes its detectors as one vmap."""
     return jax.tree.leaves(chunk)[0].shape[0] <= VMAP_DETECTORS_MAX_CHUNK
 
@@ -247,7 +247,7 @@ def _snr2_one(ev, net, earth_rotation, vmap_dets=False):
 
 def _snr2_chunk(ev, shared):
     net, earth_rotation = shared
-    by_vmap = vmap_detectors(ev)
+    by_vmap = detectors_by_vmap(ev)
     return jax.vmap(lambda e: _snr2_one(e, net, earth_rotation, by_vmap))(ev)
 
 
