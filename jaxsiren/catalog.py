@@ -14,12 +14,12 @@ import io
 import json
 from pathlib import Path
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxsiren._checks import require_x64
+from jaxsiren._compile import jit
 from jaxsiren._io import atomic_write
 from jaxsiren.cosmology import Cosmology
 from jaxsiren.counterpart import Instrument, Jet, detection_probability
@@ -127,7 +127,7 @@ class Catalog:
         return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata)
 
 
-@eqx.filter_jit
+@jit
 def _grb_detected(key, idx, src, jet: Jet, inst: Instrument):
     """Bernoulli draws (one key per source index) of each source's GRB detection."""
     p = detection_probability(jet, inst, src.z, src.params.dl, src.params.v)

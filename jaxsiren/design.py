@@ -47,6 +47,7 @@ from jaxtyping import Array
 
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh
+from jaxsiren._compile import jit
 from jaxsiren.assemble import (
     cosmology_of,
     counterpart_of,
@@ -262,7 +263,7 @@ def _forecast(design, sample, tau, chunk_size, mesh):
     )
 
 
-_forecast_jit = eqx.filter_jit(_forecast)
+_forecast_jit = jit(_forecast)
 
 
 def forecast(

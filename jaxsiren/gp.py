@@ -108,7 +108,7 @@ def _build(log_amp, log_scale, z, sigma, kernel, derivative, flags=None):
     return tinygp.GaussianProcess(base, z, diag=sigma**2)
 
 
-@eqx.filter_jit
+@jit
 def _train(z, y, sigma, init, kernel, flags=None):
     import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
 
@@ -210,7 +210,7 @@ at the bins' centres: it varies on the kernel's length scale, far wider than a b
 fixed grid keeps the program's shapes (one compile) while bins are split."""
 
 
-@eqx.filter_jit
+@jit
 def _curvature(log_amp, log_scale, z, y, sigma, flags, kernel, at):
     """f''(at) of the trained GP's posterior mean (in the data's scaled units)."""
     flags = jnp.zeros(z.shape, bool) if flags is None else flags

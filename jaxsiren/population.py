@@ -16,6 +16,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
+from jaxsiren._compile import jit
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.constants import SIDEREAL_DAY_S
 from jaxsiren.cosmology import (
@@ -207,7 +208,7 @@ class Sources(eqx.Module):
     forecast can redraw v for another prior width from the same sources."""
 
 
-@eqx.filter_jit
+@jit
 def draw_sources(
     key: Array, index: Array, table: RedshiftTable, pop: Population, inclination: Prior, cosmo: Cosmology
 ) -> Sources:

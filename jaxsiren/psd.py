@@ -183,10 +183,11 @@ def _exp_poly_moments(d, lw_a, lw_b, xp=np):
     return scale * m0, scale * m1, scale * m2
 
 
-def _linear_pieces(nodes, a, b, lw_a, lw_b, xp=np):
-    """∫ W (1 - s) and ∫ W s over segments [a, b], each inside one node cell; s = place in the cell."""
-    n = nodes.shape[0]
-    cell = xp.clip(xp.searchsorted(nodes, a, side="right") - 1, 0, n - 2)
+def _linear_pieces(nodes, a, b, lw_a, lw_b, xp=np, cell=None):
+    """∫ W (1 - s) and ∫ W s over segments [a, b], each inside one node cell; s = place in the
+    cell (`cell`: its index, found from `a` when not given)."""
+    if cell is None:
+        cell = xp.clip(xp.searchsorted(nodes, a, side="right") - 1, 0, nodes.shape[0] - 2)
     h = nodes[cell + 1] - nodes[cell]
     s_a, s_b = (a - nodes[cell]) / h, (b - nodes[cell]) / h
     m0, m1, _ = _exp_poly_moments(b - a, lw_a, lw_b, xp)
@@ -265,14 +266,14 @@ def product_grid(curve: NoiseCurve, u_lo: float, u_hi: float, n: int) -> Product
     bad = quad.min(axis=1) < 0
     linear = np.stack([lin_l[0::2], lin_r[0::2] + lin_l[1::2], lin_r[1::2]], axis=1)
     quad[bad] = linear[bad]
-    # Row p: panels i < p. A node is shared by at most two panels (the first node of
-    # panel i and the last of panel i-1), added in that order.
+    # Row p: the panels i < p, a running sum over panels (a node gets at most two
+    # nonzero terms, the last node of panel i-1 and the first of panel i, so the sum is
+    # exact whatever its order).
     n_panel = (n - 1) // 2
-    below = np.zeros((n_panel + 1, n))
-    for p in range(1, n_panel + 1):
-        q = quad * (np.arange(n_panel) < p)[:, None]
-        below[p, 0::2] = np.concatenate([q[:, 0], [0.0]]) + np.concatenate([[0.0], q[:, 2]])
-        below[p, 1::2] = q[:, 1]
+    each = np.zeros((n_panel, n))
+    for k in range(3):
+        each[np.arange(n_panel), 2 * np.arange(n_panel) + k] = quad[:, k]
+    below = np.concatenate([np.zeros((1, n)), np.cumsum(each, axis=0)])
     return ProductGrid(
         u_nodes=nodes,
         u_fine=fine,
@@ -334,12 +335,9 @@ def product_weights(grid: ProductGrid, u_cut):
     # exact partial integral from fine[j] to u; fine[j] lies in cell c (nodes are in fine).
     j = jnp.clip(jnp.searchsorted(fine, u, side="right") - 1, 0, m - 2)
     slope = (lw[j + 1] - lw[j]) / (fine[j + 1] - fine[j])
-    h = x[c + 1] - x[c]
-    s_a, s_b = (fine[j] - x[c]) / h, (u - x[c]) / h
-    m0, m1, _ = _exp_poly_moments(u - fine[j], lw[j], lw[j] + slope * (u - fine[j]), jnp)
-    s_int = s_a * m0 + (s_b - s_a) * m1
-    cut_l = jnp.asarray(grid.cum_left)[j] + (m0 - s_int)
-    cut_r = jnp.asarray(grid.cum_right)[j] + s_int
+    part_l, part_r = _linear_pieces(x, fine[j], u, lw[j], lw[j] + slope * (u - fine[j]), jnp, cell=c)
+    cut_l = jnp.asarray(grid.cum_left)[j] + part_l
+    cut_r = jnp.asarray(grid.cum_right)[j] + part_r
     # The panel's first cell, whole, when the cut is in its second (c odd).
     whole = (c % 2 == 1) & ~everything
     k = jnp.arange(n)

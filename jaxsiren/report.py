@@ -26,6 +26,7 @@ from jaxsiren._io import atomic_write, process_0_value, unreadable
 from jaxsiren.catalog import write_catalog
 from jaxsiren.config import preset
 from jaxsiren.inference import write_chains
+from jaxsiren.rates import IMPLIED_PRIOR_SOURCES
 
 PAPER_CONFIGS = ("A", "B", "C", "D")
 FURTHER = {
@@ -48,7 +49,7 @@ class Settings:
         self.gp_starts = 1 if fast else 4
         self.rate_sources = 2048 if fast else 32768  # sources behind each joint-rate estimate
         self.rate_cases = RATE_CASES[-4:-2] if fast else RATE_CASES  # fast: ET+CE, power-law jet
-        self.implied_prior_sources = 2048 if fast else 16_384  # behind each implied jet prior
+        self.implied_prior_sources = 2048 if fast else IMPLIED_PRIOR_SOURCES  # each implied jet prior
         for k, v in overrides.items():
             if not hasattr(self, k):
                 raise ValueError(f"unknown setting {k!r}")
