@@ -46,7 +46,9 @@ def jit(fun=None, *, quick: bool = False, **jit_kwargs):
     """`eqx.filter_jit(fun, **jit_kwargs)` that compiles with `compiler_options(quick)`.
 
     Usable as ``@jit`` or ``jit(fun)``. The backend is looked up at the first call, not at
-    import (looking it up would start JAX's runtime).
+    import (looking it up would start JAX's runtime). Called inside a caller's trace (its
+    `jit` or `grad`), where JAX accepts no compile options on a nested jit, it is plain
+    `eqx.filter_jit`: the caller's top-level program is what gets compiled.
     """
     if fun is None:
         return functools.partial(jit, quick=quick, **jit_kwargs)
@@ -54,7 +56,8 @@ def jit(fun=None, *, quick: bool = False, **jit_kwargs):
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        options = compiler_options(quick)
+        traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((args, kwargs)))
+        options = {} if traced else compiler_options(quick)
         key = tuple(sorted(options.items()))
         if key not in versions:
             extra = {"compiler_options": options} if options else {}

@@ -141,3 +141,16 @@ def test_small_batches_agree_with_full_chunks(pool, net_et_small):
     f_big = np.asarray(js.fisher_matrix(big, net_et_small, wrt))[:16]
     scale = np.sqrt(np.einsum("nii,njj->nij", f_big, f_big))  # entries relative to sqrt(F_ii F_jj)
     np.testing.assert_allclose(f_small / scale, f_big / scale, rtol=0, atol=1e-12)
+
+
+def test_compiled_programs_run_inside_a_callers_trace():
+    # JAX refuses compile options on a nested jit: inside a user's jit or grad, jaxsiren's
+    # `jit` must be plain filter_jit, with the same values and derivatives as outside.
+    import importlib
+
+    compile_module = importlib.import_module("jaxsiren._compile")
+    f = compile_module.jit(lambda x: jax.numpy.sin(x) * x)
+    x = 0.7
+    assert float(jax.jit(f)(x)) == float(f(x))
+    # d/dx (x sin x) = sin x + x cos x, exactly (no finite difference needed).
+    np.testing.assert_allclose(float(jax.grad(f)(x)), np.sin(x) + x * np.cos(x), rtol=1e-15)
