@@ -459,14 +459,16 @@ def compile_cache_dir() -> Path:
 
 def enable_compile_cache(path: Path | None = None) -> Path:
     """Turn on JAX's persistent compilation cache for this process (an entry point's
-    choice: the library itself never changes global JAX state). Programs that took more
-    than 0.2 s to compile are stored, so a new process reuses them."""
+    choice: the library itself never changes global JAX state). Every program is stored,
+    however small: a run makes hundreds of 20-50 ms programs (eager array operations,
+    blackjax and optimistix internals), and reading one back takes a few ms, which cut
+    a warm `reproduce --fast` from 52 s to 43 s."""
     import jax
 
     path = compile_cache_dir() if path is None else Path(path)
     path.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return path
 

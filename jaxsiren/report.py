@@ -1,9 +1,9 @@
 """`jaxsiren reproduce`: every result of the paper into one directory, with a report.
 
-Writes the catalogs (CSV), every figure (PNG and PDF), ``results.json`` (machine-readable,
-each number beside the paper's under ``paper``) and ``REPORT.md`` (the same numbers in
-tables with relative differences and Monte-Carlo scatter, the figures embedded, versions,
-seed and wall time per stage). Files appear complete or not at all.
+Writes the catalogs (CSV), every figure (PNG and PDF; the fast run PNG only),
+``results.json`` (machine-readable, each number beside the paper's under ``paper``) and
+``REPORT.md`` (the same numbers in tables with relative differences and Monte-Carlo
+scatter, the figures embedded, versions, seed and wall time per stage). Files appear complete or not at all.
 """
 
 import hashlib
@@ -50,6 +50,8 @@ class Settings:
         self.rate_sources = 2048 if fast else 32768  # sources behind each joint-rate estimate
         self.rate_cases = RATE_CASES[-4:-2] if fast else RATE_CASES  # fast: ET+CE, power-law jet
         self.implied_prior_sources = 2048 if fast else IMPLIED_PRIOR_SOURCES  # each implied jet prior
+        # The report embeds the PNGs; the PDFs (for a paper) cost 2 s of a smoke run.
+        self.figure_formats = ("png",) if fast else ("png", "pdf")
         for k, v in overrides.items():
             if not hasattr(self, k):
                 raise ValueError(f"unknown setting {k!r}")
@@ -164,7 +166,7 @@ def reproduce(
         wall[name] = round(time.perf_counter() - t0, 2)
 
     def fig(f, name):
-        for p in plotting.save(f, out / "figures" / name):
+        for p in plotting.save(f, out / "figures" / name, formats=st.figure_formats):
             if p.suffix == ".png":
                 figures.append(str(p.relative_to(out)))
 

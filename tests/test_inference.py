@@ -128,3 +128,22 @@ def test_unconverged_chains_are_flagged():
     with pytest.warns(RuntimeWarning, match="did not converge"):
         post = inference.sample_posterior(jax.random.key(0), TRUE, z, d, s, n_warmup=3, n_samples=20)
     assert not post.converged
+
+
+def test_kde_equals_scipy_gaussian_kde():
+    from scipy.stats import gaussian_kde
+
+    from jaxsiren import plotting
+
+    # scipy's default bandwidth is Scott's, the kernel covariance n^(-1/3) times the
+    # samples', as ours: the same function, summed another way (scipy solves with the
+    # covariance; we whiten and expand the square). Agreement 1e-9 relative where the
+    # density is above 1e-6 of its peak; far out both sum exponentials below 1e-300 whose
+    # rounding differs, which the cut leaves out.
+    rng = np.random.default_rng(1)
+    s = rng.multivariate_normal([67.8, 0.3], np.array([[1.0, 0.6], [0.6, 0.5]]) * 1e-2, size=1500)
+    x, y, dens = plotting.kde_2d(s, n_grid=40)
+    gx, gy = np.meshgrid(x, y, indexing="ij")
+    ref = gaussian_kde(s.T)(np.stack([gx.ravel(), gy.ravel()])).reshape(dens.shape)
+    keep = ref > 1e-6 * ref.max()
+    np.testing.assert_allclose(dens[keep], ref[keep], rtol=1e-9)
