@@ -25,7 +25,7 @@ from jaxsiren.cosmology import Cosmology
 from jaxsiren.counterpart import Instrument, Jet, detection_probability
 from jaxsiren.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
 from jaxsiren.network import DEFAULT_CHUNK, Network, snr
-from jaxsiren.population import SOURCE_CHUNK, Population, draw_sources, redshift_table
+from jaxsiren.population import SOURCE_CHUNK, Population, Sources, draw_sources, redshift_table
 from jaxsiren.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
 from jaxsiren.waveform import SourceParams
 
@@ -135,6 +135,43 @@ def _grb_detected(key, idx, src, jet: Jet, inst: Instrument):
     return u < p
 
 
+MAX_BATCH = 4096
+"""Default largest batch of sources `simulate_catalog` draws at once."""
+MAX_BATCH_COUNTERPART = 16384
+"""The same when a GRB must be detected too: ~2e-4 of sources are kept and only those
+with a GRB pay for an SNR, so a batch costs its draws (16,384 sources: ~1.5 MB); larger
+batches cut the per-batch overhead of the ~5x10^5 draws a 100-event catalog needs
+(2.6 s against 3.3 s at 4,096, B-jet-gbm)."""
+
+
+DRAW_BLOCK = 4096
+"""Sources per call of the draw program: batches are one block of 256 or whole blocks of
+this, so every catalog uses two compiled draw programs (each ~1.5 s to compile)."""
+
+
+def next_batch(remaining: int, n_kept: int, drawn: int, largest: int) -> int:
+    """How many sources to draw next for `remaining` more detections: 1.25 times what the
+    detection fraction seen so far needs (taken as 1 before the first batch, and as at
+    least 1 detection once drawing has started), as 256 if that holds it, else rounded
+    up to whole `DRAW_BLOCK`s, and at most `largest`. Small catalogs then cost a few
+    hundred SNRs, not `largest`; the catalog itself does not depend on the batches
+    (sources are a seeded stream)."""
+    rate = 1.0 if drawn == 0 else max(n_kept, 1) / drawn
+    need = 1.25 * remaining / rate
+    size = SOURCE_CHUNK if need <= SOURCE_CHUNK else DRAW_BLOCK * int(np.ceil(need / DRAW_BLOCK))
+    return int(min(size, largest))
+
+
+def _draw_batch(key, start: int, size: int, table, population, inclination, cosmo) -> Sources:
+    """Sources start..start+size-1, drawn `DRAW_BLOCK` at a time (host arrays)."""
+    stop = start + size
+    blocks = [
+        draw_sources(key, np.arange(lo, min(lo + DRAW_BLOCK, stop)), table, population, inclination, cosmo)
+        for lo in range(start, stop, DRAW_BLOCK)
+    ]
+    return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *blocks)
+
+
 def simulate_catalog(
     key,
     *,
@@ -146,7 +183,7 @@ def simulate_catalog(
     n_events: int = 1000,
     inclination: Prior | None = None,
     method: str = "posterior",
-    batch_size: int = 4096,
+    batch_size: int | None = None,
     max_draws: int = 10_000_000,
     metadata: dict | None = None,
     progress=None,
@@ -158,8 +195,11 @@ def simulate_catalog(
 
     `prior` is the counterpart's prior used in the analysis; `inclination` the
     distribution the true v is drawn from (default: `prior`). The catalog depends on the
-    key only: any `batch_size` (a multiple of 256) gives it bit for bit. `progress`, if given, is called with
-    (n_detected, n_drawn) after every batch.
+    key only: any `batch_size` (a multiple of 256; default `MAX_BATCH`, or
+    `MAX_BATCH_COUNTERPART` with a counterpart) gives it bit for bit. Batches grow from a
+    few hundred sources to `batch_size` as the detection fraction becomes known
+    (`next_batch`). `progress`, if given, is called with (n_detected, n_drawn) after
+    every batch.
 
     `counterpart` = (jet, instrument): a source is kept only if its GRB is also detected,
     a Bernoulli draw with `detection_probability` (in view included) per source; draw
@@ -176,9 +216,11 @@ def simulate_catalog(
     require_x64("jaxsiren.simulate_catalog")
     if n_events < 1:
         raise ValueError(f"n_events must be >= 1, got {n_events}")
-    if batch_size % SOURCE_CHUNK or batch_size % DEFAULT_CHUNK:
+    if batch_size is None:
+        batch_size = MAX_BATCH if counterpart is None else MAX_BATCH_COUNTERPART
+    if batch_size < 1 or batch_size % SOURCE_CHUNK or batch_size % DEFAULT_CHUNK:
         raise ValueError(
-            f"batch_size must be a multiple of {max(SOURCE_CHUNK, DEFAULT_CHUNK)}, got {batch_size}"
+            f"batch_size must be a positive multiple of {max(SOURCE_CHUNK, DEFAULT_CHUNK)}, got {batch_size}"
         )
     if not snr_threshold > 0:
         raise ValueError(f"snr_threshold must be > 0, got {snr_threshold}")
@@ -191,8 +233,9 @@ def simulate_catalog(
     while n_kept < n_events:
         if drawn >= max_draws:
             raise RuntimeError(f"only {n_kept} of {n_events} events detected in {drawn} draws (max_draws)")
-        idx = jnp.arange(drawn, drawn + batch_size)
-        src = draw_sources(key_src, idx, table, population, inclination, cosmo)
+        size = next_batch(n_events - n_kept, n_kept, drawn, batch_size)
+        idx = np.arange(drawn, drawn + size)
+        src = _draw_batch(key_src, drawn, size, table, population, inclination, cosmo)
         if counterpart is None:
             rho = np.asarray(snr(src.params, network, devices=devices))
             hit = np.nonzero(rho > snr_threshold)[0]
@@ -201,7 +244,7 @@ def simulate_catalog(
             # jet and Fermi-GBM, B-jet-gbm seed 0), so only sources with a detected GRB
             # pay for an SNR.
             grb = np.nonzero(np.asarray(_grb_detected(key_grb, idx, src, *counterpart)))[0]
-            rho = np.zeros(batch_size)
+            rho = np.zeros(size)
             if grb.size:
                 rho[grb] = np.asarray(
                     snr(jax.tree.map(lambda x, g=grb: np.asarray(x)[g], src.params), network, devices=devices)
@@ -209,7 +252,7 @@ def simulate_catalog(
             hit = grb[rho[grb] > snr_threshold]
         kept.append((np.asarray(idx)[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))
         n_kept += hit.size
-        drawn += batch_size
+        drawn += size
         if progress is not None:
             progress(min(n_kept, n_events), drawn)
     index = np.concatenate([k[0] for k in kept])[:n_events]

@@ -119,7 +119,7 @@ PAPER = {
 }
 
 
-def _simulation_arguments(cfg: Configuration, batch_size: int) -> dict:
+def _simulation_arguments(cfg: Configuration, batch_size: int | None) -> dict:
     """`simulate_catalog`'s keyword arguments for a configuration (all but key and size).
 
     With a jet and an instrument, sources are drawn isotropically and kept if GW and GRB
@@ -148,14 +148,19 @@ def _simulation_arguments(cfg: Configuration, batch_size: int) -> dict:
     )
 
 
-def simulate(cfg: Configuration, *, progress=None, batch_size: int = 4096) -> Catalog:
+def simulate(cfg: Configuration, *, progress=None, batch_size: int | None = None) -> Catalog:
     """The catalog of a configuration (seeded by ``cfg.seed``); see `_simulation_arguments`."""
     args = _simulation_arguments(cfg, batch_size)
     return simulate_catalog(jax.random.key(cfg.seed), n_events=cfg.n_events, progress=progress, **args)
 
 
 def simulate_stream(
-    cfg: Configuration, out, *, part_size: int = DEFAULT_PART_SIZE, progress=None, batch_size: int = 4096
+    cfg: Configuration,
+    out,
+    *,
+    part_size: int = DEFAULT_PART_SIZE,
+    progress=None,
+    batch_size: int | None = None,
 ) -> StreamedCatalog:
     """The catalog of a configuration streamed into the folder `out` in parts of
     `part_size` events (`jaxsiren.stream`): memory of one part, resumed if interrupted."""

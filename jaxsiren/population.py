@@ -9,6 +9,8 @@ Observed-frame redshift density: $R_z = R_m/(1+z)\, dV/dz$, normalised on (0, z_
 SFRs are in Msun/yr/Mpc^3 (their normalisation cancels in P(z)); times in Gyr.
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -16,6 +18,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
+from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.constants import SIDEREAL_DAY_S
@@ -208,7 +211,6 @@ class Sources(eqx.Module):
     forecast can redraw v for another prior width from the same sources."""
 
 
-@jit
 def draw_sources(
     key: Array, index: Array, table: RedshiftTable, pop: Population, inclination: Prior, cosmo: Cosmology
 ) -> Sources:
@@ -220,13 +222,28 @@ def draw_sources(
     source-frame masses N(mass_mean, mass_std) each; isotropic sky; psi in (0, pi); t_c
     over one sidereal day; phi_c in (0, 2 pi); v from `inclination.sample`.
     """
+    # Two programs: everything but v (the same for every prior and population: the SFR is
+    # in `table`, only the masses enter as numbers), then v from each source's own key by
+    # the prior. A new prior or SFR model compiles only the small second one.
+    masses = as_traced((pop.mass_mean, pop.mass_std))
+    src, keys_v = _draw_but_v(key, index, table, masses, as_traced(cosmo))
+    v = _draw_v(keys_v, as_traced(inclination))
+    return Sources(params=dataclasses.replace(src.params, v=v), z=src.z, xi=src.xi)
 
+
+# Both programs map fixed-size chunks: XLA may round the last bit differently for
+# different vector lengths, so a batch that is a multiple of SOURCE_CHUNK is evaluated
+# chunk by chunk with one compiled body and gives bit-identical sources for any such size.
+
+
+@jit
+def _draw_but_v(key, index, table, masses, cosmo) -> tuple[Sources, Array]:
     def one(i):
         k = jax.random.split(jax.random.fold_in(key, i), 9)
         u = jax.random.uniform(k[0])
         z = jnp.interp(u, table.cdf, table.z)
-        m1 = pop.mass_mean + pop.mass_std * jax.random.normal(k[1])
-        m2 = pop.mass_mean + pop.mass_std * jax.random.normal(k[2])
+        m1 = masses[0] + masses[1] * jax.random.normal(k[1])
+        m2 = masses[0] + masses[1] * jax.random.normal(k[2])
         m1, m2 = jnp.maximum(m1, 0.1), jnp.maximum(m2, 0.1)  # > 10 sigma below the mean
         params = SourceParams(
             mc=source_frame_chirp_mass(m1, m2) * (1.0 + z),
@@ -235,13 +252,15 @@ def draw_sources(
             theta=jnp.arccos(jax.random.uniform(k[3], minval=-1.0, maxval=1.0)),
             phi=jax.random.uniform(k[4], maxval=2 * jnp.pi),
             psi=jax.random.uniform(k[5], maxval=jnp.pi),
-            v=inclination.sample(k[6]),
+            v=jnp.zeros(()),
             tc=jax.random.uniform(k[7], maxval=SIDEREAL_DAY_S),
             phic=jax.random.uniform(k[8], maxval=2 * jnp.pi),
         )
-        return Sources(params=params, z=z, xi=jax.random.normal(k[6]))
+        return Sources(params=params, z=z, xi=jax.random.normal(k[6])), k[6]
 
-    # Fixed-size chunks: XLA may round the last bit differently for different vector
-    # lengths, so a batch that is a multiple of SOURCE_CHUNK is evaluated chunk by chunk
-    # with one compiled body and gives bit-identical sources for any such batch size.
     return jax.lax.map(one, jnp.asarray(index), batch_size=SOURCE_CHUNK)
+
+
+@jit
+def _draw_v(keys, inclination: Prior) -> Array:
+    return jax.lax.map(inclination.sample, keys, batch_size=SOURCE_CHUNK)

@@ -174,3 +174,14 @@ def test_stream_refuses_other_settings(tmp_path, net_et):
         stream(tmp_path / "f", net_et)
     with pytest.raises(FileNotFoundError, match="no streamed catalog"):
         js.open_stream(tmp_path)
+
+
+def test_batches_grow_with_the_detection_fraction():
+    from jaxsiren.catalog import DRAW_BLOCK, next_batch
+
+    assert next_batch(100, 0, 0, 4096) == 256  # before any draw: as if all were detected
+    assert next_batch(1000, 0, 0, 4096) == DRAW_BLOCK  # 1,250 needed: one whole block
+    assert next_batch(8, 92, 256, 4096) == 256  # 8 more at 36%: 28 sources
+    assert next_batch(500, 500, 1000, 16384) == 4096  # 1,250 more sources at 50%
+    assert next_batch(100, 0, 256, 16384) == 16384  # none yet: >= 1/256, capped
+    assert next_batch(100, 0, 256, 1024) == 1024  # a user's smaller largest batch
