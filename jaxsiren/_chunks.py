@@ -53,6 +53,12 @@ def as_traced(tree):
 
 DEFAULT_CHUNK = 256
 """Events per compiled chunk (peak memory ~ chunk * n_det * n_freq * k complex numbers)."""
+QUICK_BELOW = 64
+"""Chunks shorter than this (batches of a few interactive events) compile without LLVM's
+optimisation passes (`jaxsiren._compile`): ~30% less compile time, ~2.5x the run time.
+Longer chunks (a 100-event catalog's 128) are optimised: their run time counts, and a
+warm run reads them from the compilation cache (9x9 Fisher of 100 ET+CE events: 0.23 s
+against 0.52 s quick)."""
 
 
 def all_concrete(tree) -> bool:
@@ -170,7 +176,7 @@ def map_chunks(program, batch, shared, chunk_size: int, mesh: Mesh | None = None
     shared = as_traced(shared)
     if all_concrete((batch, shared)):
         host = jax.tree.map(lambda x: _pad_to(np.asarray(x), n + pad, np), batch)
-        compiled = _jitted(program, chunk < DEFAULT_CHUNK)
+        compiled = _jitted(program, chunk < QUICK_BELOW)
         outs = [
             compiled(jax.tree.map(lambda x, i=i: x[i * chunk : (i + 1) * chunk], host), shared)
             for i in range(n_chunks)
@@ -204,7 +210,7 @@ def _map_chunks_sharded(program, batch, shared, chunk_size, mesh, n):
             lambda x: _pad_to(np.asarray(x), total, np).reshape(n_dev, per_dev, chunk, *x.shape[1:]), batch
         )
         sharding = NamedSharding(mesh, P(mesh.axis_names[0]))
-        compiled = _sharded(program, mesh, False, quick=chunk < DEFAULT_CHUNK)
+        compiled = _sharded(program, mesh, False, quick=chunk < QUICK_BELOW)
         steps = []
         for i in range(per_dev):
             step = jax.tree.map(

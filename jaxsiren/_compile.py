@@ -20,7 +20,7 @@ import jax.numpy as jnp
 CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 QUICK_CPU_COMPILER_OPTIONS = {**CPU_COMPILER_OPTIONS, "xla_backend_optimization_level": 0}
 """For programs whose compile time dominates their run time (jaxsiren's chunks of fewer than
-256 events: a few interactive events): LLVM without optimisation passes compiles the
+`_chunks.QUICK_BELOW` events: a few interactive events): LLVM without optimisation passes compiles the
 README's ten-line forecast's two programs ~40% faster and runs them ~2x slower (6 ms
 instead of 3 ms for 8 events); results agree with the optimised programs to ~1e-15."""
 

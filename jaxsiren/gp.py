@@ -447,24 +447,17 @@ def hubble_direct(rec: Reconstruction) -> HubbleReconstruction:
 
 
 def first_crossing(z, g) -> float:
-    """The first z where g changes sign (g sampled on z), refined by bisection (optimistix)
-    on the linear interpolant of g; NaN if g never changes sign."""
-    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
-
-    z, g = np.asarray(z), np.asarray(g)
+    """The first z where g changes sign (g sampled on z): the root of the linear
+    interpolant of g in that interval (exact, no iteration); NaN if g never changes sign."""
+    z, g = np.asarray(z, dtype=float), np.asarray(g, dtype=float)
     idx = np.nonzero(np.sign(g[1:]) != np.sign(g[:-1]))[0]
     if idx.size == 0:
         return float("nan")
     i = int(idx[0])
-    zj, gj = jnp.asarray(z), jnp.asarray(g)
-    sol = optx.root_find(
-        lambda x, _: jnp.interp(x, zj, gj),
-        optx.Bisection(rtol=1e-10, atol=1e-10),
-        0.5 * (z[i] + z[i + 1]),
-        options={"lower": z[i], "upper": z[i + 1]},
-        throw=False,
-    )
-    return float(sol.value)
+    if g[i] == 0.0:
+        return float(z[i])
+    # g[i] and g[i + 1] have opposite signs (or g[i + 1] = 0), so the denominator is not 0.
+    return float(z[i] - g[i] * (z[i + 1] - z[i]) / (g[i + 1] - g[i]))
 
 
 def depth_of_precision(h: HubbleReconstruction, target: float = 0.1, z_from: float | None = None) -> float:

@@ -60,26 +60,24 @@ def bns_rate_per_yr(cosmo: Cosmology, pop: Population, local_rate=DEFAULT_LOCAL_
 
 
 def snr_quadratic(params, net: Network, **kw):
-    """(A, B, G) of each source with rho^2(v) = A (1+v^2)^2 + B v^2 + G (1+v^2) v.
+    """(A, B) of each source with rho^2(v) = A (1+v^2)^2 + B v^2, from the SNRs at v = 0 and 1.
 
-    From the SNR at v = 0, 1/2 and 1 (the other parameters as given).
+    Exact: the strain is A f^(-7/6) [(1+v^2) F+ + 2 i v Fx] with real patterns, so
+    |h|^2 has no term odd in v (tests check other v against direct SNRs). Two SNR passes
+    per source, the cost of a joint-rate estimate's selection.
     """
 
     def rho2(v):
         return np.asarray(snr(dataclasses.replace(params, v=np.full(np.shape(params.dl), v)), net, **kw)) ** 2
 
-    s0, s5, s1 = rho2(0.0), rho2(0.5), rho2(1.0)
-    a = s0
-    g = 2.0 * (4.0 * s5 - 2.25 * a - s1)
-    b = s1 - 4.0 * a - 2.0 * g
-    return a, b, g
+    a = rho2(0.0)
+    return a, rho2(1.0) - 4.0 * a
 
 
 def snr_at(quad, v):
-    """Network SNR at inclination v = cos(iota) from `snr_quadratic`'s (A, B, G)."""
-    a, b, g = (jnp.asarray(x)[..., None] for x in quad)
-    p = 1.0 + v**2
-    return jnp.sqrt(jnp.maximum(a * p**2 + b * v**2 + g * p * v, 0.0))
+    """Network SNR at inclination v = cos(iota) from `snr_quadratic`'s (A, B)."""
+    a, b = (jnp.asarray(x)[..., None] for x in quad)
+    return jnp.sqrt(jnp.maximum(a * (1.0 + v**2) ** 2 + b * v**2, 0.0))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -210,9 +208,9 @@ def joint_rates(
     padded.append(np.concatenate([r, np.zeros(pad)]))
     blocks = []
     for lo in range(0, n_sources, _SOURCE_BLOCK):
-        a, b, g, zb, dlb, rb = (x[lo : lo + _SOURCE_BLOCK] for x in padded)
+        a, b, zb, dlb, rb = (x[lo : lo + _SOURCE_BLOCK] for x in padded)
         key_b = jax.random.fold_in(key_iota, lo)
-        out = _block_sums((a, b, g), zb, dlb, rb, key_b, iota, w, jet, instrument, snr_threshold, flux_tau)
+        out = _block_sums((a, b), zb, dlb, rb, key_b, iota, w, jet, instrument, snr_threshold, flux_tau)
         blocks.append(jax.tree.map(np.asarray, out))
     gw, grb, joint, _, choice = (np.concatenate([blk[k] for blk in blocks])[:n_sources] for k in range(5))
     both = sum(blk[3] for blk in blocks)

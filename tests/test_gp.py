@@ -100,6 +100,9 @@ def test_crossings_and_ohd():
     z = np.linspace(0, 4, 41)
     assert gp.first_crossing(z, z - 1.234) == pytest.approx(1.234, abs=1e-9)
     assert np.isnan(gp.first_crossing(z, z + 1))
+    # A curved g: the root of its chord between z = 1.4 and 1.5 (1.96 and 2.25 against 2).
+    assert gp.first_crossing(z, z**2 - 2) == pytest.approx(1.4 + 0.1 * 0.04 / 0.29, rel=1e-12)
+    assert gp.first_crossing(z, np.where(z < 2.0, -1.0, 0.0)) == pytest.approx(2.0, rel=1e-12)
     oz, oh, os = gp.load_ohd()
     assert oz.size == 36 and oz.min() == pytest.approx(0.07) and oz.max() == pytest.approx(2.36)
     assert np.all(os > 0) and oh[0] == pytest.approx(69.0)
