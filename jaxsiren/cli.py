@@ -392,7 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--scan-points", type=int, default=9)
     d.add_argument("--seed", type=int)
     d.add_argument("--out", default="jaxsiren-design")
-    ra = sub.add_parser("rates", help="joint GW + short-GRB detections per year and years to 1% on H0")
+    ra = sub.add_parser("rates", help="joint GW + short-GRB detections per year and years to 1%% on H0")
     ra.add_argument("--network", default="ET+CE", help="a named network (ET, ET+CE, ...)")
     ra.add_argument(
         "--instrument", default="Fermi-GBM", help="Fermi-GBM, Swift-BAT, SVOM-ECLAIRs, THESEUS-XGIS"

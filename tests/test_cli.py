@@ -122,3 +122,14 @@ def test_bad_input_is_one_line_and_exit_2(small_catalog, tmp_path, capsys):
     assert cli.main(["plot", str(small_catalog), "--out", str(a_file)]) == 2
     with pytest.raises(ValueError):
         cli.main(["--debug", "simulate", "E"])
+
+
+def test_every_help_prints(capsys):
+    # argparse %-formats help strings: a bare "%" (e.g. "1% on H0") made `jaxsiren --help` raise.
+    parser = cli.build_parser()
+    commands = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction").choices
+    for argv in ([], *([c] for c in commands)):
+        with pytest.raises(SystemExit) as stop:
+            parser.parse_args([*argv, "--help"])
+        assert stop.value.code == 0, argv
+        assert "usage:" in capsys.readouterr().out
