@@ -79,6 +79,23 @@ def joint_rates_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES, *
     )
 
 
+_NOT_READ_BY_JOINT_RATES = (
+    "name", "sigma_v", "prior", "sigma_iota", "n_events", "method", "fisher", "nuisance_prior",
+    "implied_prior_sources",
+)  # fmt: skip
+
+
+def same_joint_rates(a: Configuration, b: Configuration) -> bool:
+    """Whether `joint_rates_of` (for a given number of sources) gives `a` and `b` the same
+    result: they differ only in what it does not read (the analysis prior, method and
+    Fisher, the catalog's name and size). A field added to `Configuration` counts as read
+    until listed here, so a new knob can never be wrongly shared."""
+    try:
+        return a.replace(**{f: getattr(b, f) for f in _NOT_READ_BY_JOINT_RATES}) == b
+    except ValueError:  # b's analysis fields do not fit a (e.g. no jet): not the same
+        return False
+
+
 def network_of(cfg: Configuration, **grid) -> Network:
     """The configuration's network: a named one, or its ``[[network.detector]]`` list."""
     spec = cfg.network

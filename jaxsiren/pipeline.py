@@ -119,20 +119,22 @@ PAPER = {
 }
 
 
-def _simulation_arguments(cfg: Configuration, batch_size: int | None) -> dict:
+def _simulation_arguments(cfg: Configuration, batch_size: int | None, implied=None) -> dict:
     """`simulate_catalog`'s keyword arguments for a configuration (all but key and size).
 
     With a jet and an instrument, sources are drawn isotropically and kept if GW and GRB
     are both detected; prior "implied" analyses them with the inclination prior the jet
-    implies for such events (`joint_rates_of`), any other prior with that prior.
+    implies for such events (`joint_rates_of`, or `implied` if the caller has them), any
+    other prior with that prior.
     """
     pair = counterpart_of(cfg)
     if pair is None:
         analysis, drawn = priors_of(cfg)
+    elif cfg.prior == "implied":
+        rates = joint_rates_of(cfg, cfg.implied_prior_sources) if implied is None else implied
+        analysis, drawn = rates.prior, FlatPrior()
     else:
-        implied = cfg.prior == "implied"
-        analysis = joint_rates_of(cfg, cfg.implied_prior_sources).prior if implied else priors_of(cfg)[0]
-        drawn = FlatPrior()
+        analysis, drawn = priors_of(cfg)[0], FlatPrior()
     return dict(
         network=network_of(cfg),
         population=population_of(cfg),
@@ -148,9 +150,14 @@ def _simulation_arguments(cfg: Configuration, batch_size: int | None) -> dict:
     )
 
 
-def simulate(cfg: Configuration, *, progress=None, batch_size: int | None = None) -> Catalog:
-    """The catalog of a configuration (seeded by ``cfg.seed``); see `_simulation_arguments`."""
-    args = _simulation_arguments(cfg, batch_size)
+def simulate(cfg: Configuration, *, progress=None, batch_size: int | None = None, implied=None) -> Catalog:
+    """The catalog of a configuration (seeded by ``cfg.seed``); see `_simulation_arguments`.
+
+    `implied`: for prior "implied", the configuration's `JointRates` if already computed
+    (they must be ``joint_rates_of(cfg, cfg.implied_prior_sources)``; see
+    `same_joint_rates`), so the prior is not estimated twice.
+    """
+    args = _simulation_arguments(cfg, batch_size, implied)
     return simulate_catalog(jax.random.key(cfg.seed), n_events=cfg.n_events, progress=progress, **args)
 
 

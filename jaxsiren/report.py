@@ -26,7 +26,6 @@ from jaxsiren._io import atomic_write, process_0_value, unreadable
 from jaxsiren.catalog import write_catalog
 from jaxsiren.config import preset
 from jaxsiren.inference import write_chains
-from jaxsiren.rates import IMPLIED_PRIOR_SOURCES
 
 PAPER_CONFIGS = ("A", "B", "C", "D")
 FURTHER = {
@@ -49,7 +48,9 @@ class Settings:
         self.gp_starts = 1 if fast else 4
         self.rate_sources = 2048 if fast else 32768  # sources behind each joint-rate estimate
         self.rate_cases = RATE_CASES[-4:-2] if fast else RATE_CASES  # fast: ET+CE, power-law jet
-        self.implied_prior_sources = 2048 if fast else IMPLIED_PRIOR_SOURCES  # each implied jet prior
+        # Each implied jet prior: as many as a rate case, whose prior the GRB-selected catalog
+        # then reuses (`same_joint_rates`).
+        self.implied_prior_sources = self.rate_sources
         # The report embeds the PNGs; the PDFs (for a paper) cost 2 s of a smoke run.
         self.figure_formats = ("png",) if fast else ("png", "pdf")
         for k, v in overrides.items():
@@ -286,17 +287,22 @@ def reproduce(
             counterparts["marginalised"][k] = store(
                 f"marginalised_{k}", lambda k=k: pipeline.marginalised_comparison(cats[k], cfg_of(k))
             )
+        joint = []  # (configuration, JointRates) of each rate case
         for i, (net_name, jet_name, inst) in enumerate(st.rate_cases):
             report("counterparts", i, len(st.rate_cases))
             cfg = preset("B" if net_name == "ET+CE" else "D").replace(
                 jet=jet_name, instrument=inst, prior="implied", seed=seed
             )
-            counterparts["rates"].append(
-                store(f"rates_{net_name}_{jet_name}_{inst}",
-                      lambda cfg=cfg: assemble.joint_rates_of(cfg, st.rate_sources).to_dict())
-            )  # fmt: skip
+            rates = store(f"rates_{net_name}_{jet_name}_{inst}",
+                          lambda cfg=cfg: assemble.joint_rates_of(cfg, st.rate_sources))  # fmt: skip
+            joint.append((cfg, rates))
+            counterparts["rates"].append(rates.to_dict())
         for name in JET_CATALOGS:
-            cat = store(f"catalog_{name}", lambda name=name: pipeline.simulate(cfg_of(name)))
+            cj = cfg_of(name)
+            # Its implied prior is a rate case's own when the sizes agree: not estimated twice.
+            shared = [r for c, r in joint if assemble.same_joint_rates(c, cj)]
+            implied = shared[0] if shared and st.rate_sources == cj.implied_prior_sources else None
+            cat = store(f"catalog_{name}", lambda cj=cj, rates=implied: pipeline.simulate(cj, implied=rates))
             write_catalog(cat, out / "catalogs" / f"{name}.csv")
             counterparts["jet_catalogs"][name] = {
                 **pipeline.fisher_summary(cat, cfg_of(name)),

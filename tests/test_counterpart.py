@@ -235,3 +235,15 @@ def test_rates_cli_json(capsys, joint):
     assert out["joint_rate_per_yr"] > 0 and out["years_to_1pct_H0"] > 0
     assert cli.main(["--no-compile-cache", "rates", "--instrument", "INTEGRAL"]) == 2
     assert "instrument must be one of" in capsys.readouterr().err
+
+
+def test_joint_rates_are_shared_only_between_equal_inputs():
+    from jaxsiren.assemble import same_joint_rates
+
+    case = config.preset("B").replace(jet="power-law-salafia2023", instrument="Fermi-GBM", prior="implied")
+    catalog = config.preset("B-jet-gbm")  # B's network, population and cosmology; another analysis
+    assert same_joint_rates(case, catalog) and same_joint_rates(catalog, case)
+    assert not same_joint_rates(case, catalog.replace(seed=1))
+    assert not same_joint_rates(case, catalog.replace(instrument="THESEUS-XGIS"))
+    assert not same_joint_rates(case, catalog.replace(H0=70.0))
+    assert not same_joint_rates(config.preset("B"), catalog)  # no jet at all
