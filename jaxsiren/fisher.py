@@ -18,6 +18,7 @@ from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
+from jaxsiren._compile import jit
 from jaxsiren.network import Network, as_batch, detectors_by_vmap, whitened_strain
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
 
@@ -145,7 +146,12 @@ def invert_fisher(fim: Float[Array, "*n k k"]) -> Inverse:
     `rel_error`; check `rel_error` (e.g. < 1e-6) before using the result.
     """
     require_x64("jaxsiren.invert_fisher")
-    fim = jnp.asarray(fim)
+    return _invert_fisher(jnp.asarray(fim))
+
+
+@jit
+def _invert_fisher(fim) -> Inverse:
+    # One compiled program (per shape), not a dozen eager operations per call.
     d = jnp.sqrt(jnp.diagonal(fim, axis1=-2, axis2=-1))
     scaled = fim / (d[..., :, None] * d[..., None, :])
     eye = jnp.eye(fim.shape[-1])

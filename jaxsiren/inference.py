@@ -21,6 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsiren._checks import require_x64
+from jaxsiren._chunks import as_traced
+from jaxsiren._compile import jit
 from jaxsiren.catalog import Catalog
 from jaxsiren.constants import C_KM_S
 from jaxsiren.cosmology import Cosmology, luminosity_distance
@@ -63,6 +65,12 @@ def cosmology_fisher(cosmo: Cosmology, z, sigma, params=("H0", "Om")) -> jax.Arr
     """Fisher matrix (k, k) of distance data at redshifts `z` with errors `sigma` [Mpc]."""
     require_x64("jaxsiren.cosmology_fisher")
     names = _check_names(cosmo, params)
+    return _cosmology_fisher(as_traced(cosmo), z, sigma, names)
+
+
+@jit
+def _cosmology_fisher(cosmo, z, sigma, names):
+    # One compiled program per catalog size and parameter set (names are static).
     z, sigma = jnp.asarray(z, dtype=float), jnp.asarray(sigma, dtype=float)
     jac = jax.jacfwd(lambda p: luminosity_distance(with_values(cosmo, names, p), z))(
         cosmology_values(cosmo, names)

@@ -102,7 +102,7 @@ class HopkinsSFR(SFR):
 
     def __call__(self, z):
         lz = jnp.log1p(jnp.asarray(z))
-        l1, l2 = np.log1p(self.breaks[0]), np.log1p(self.breaks[1])
+        l1, l2 = jnp.log1p(self.breaks[0]), jnp.log1p(self.breaks[1])  # traceable: breaks may be fitted
         s0, s1, s2 = self.slopes
         log_sfr = jnp.where(
             lz < l1,
@@ -192,6 +192,12 @@ def table_from_density(z, density) -> tuple[RedshiftTable, Array]:
 
 def redshift_table(cosmo: Cosmology, pop: Population, n: int = N_Z_GRID) -> RedshiftTable:
     """Normalised P(z) on (0, z_max) (trapezoid on n points) and its cumulative distribution."""
+    return _redshift_table(*as_traced((cosmo, pop)), int(n))
+
+
+@jit
+def _redshift_table(cosmo, pop, n):
+    # One compiled program per SFR model (its floats are inputs), not ~40 eager operations.
     z = jnp.linspace(0.0, pop.z_max, n)
     return table_from_density(z, redshift_density(cosmo, pop, z))[0]
 

@@ -79,6 +79,19 @@ def test_redshift_distribution_peaks(cosmo, sfr, peak):
     assert float(table.cdf[-1]) == 1.0 and bool(jnp.all(jnp.diff(table.cdf) >= 0))
 
 
+def test_hopkins_sfr_differentiable_in_its_breaks():
+    # The breaks are fields of a pytree a user may fit: the gradient through the pieces and
+    # the continuity constants equals a central difference. Step 1e-5 on a break of ~1:
+    # truncation ~h^2 times the third derivative ~1e-10, rounding ~1e-16/1e-5 = 1e-11
+    # relative; tolerance 1e-7.
+    def log_sfr(b0, z=1.5):
+        return jnp.log(population.HopkinsSFR(breaks=(b0, 4.48))(z))
+
+    h = 1e-5
+    fd = (log_sfr(0.97 + h) - log_sfr(0.97 - h)) / (2 * h)
+    assert float(jax.grad(log_sfr)(0.97)) == pytest.approx(float(fd), rel=1e-7)
+
+
 def test_fiducial_density_values(cosmo):
     table = population.redshift_table(cosmo, population.Population())
     # physics_facts.md 2.3: P(1) = 0.3394, P(3) = 0.1670, int_5^10 P = 0.022.
