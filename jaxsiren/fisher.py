@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
+from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh, map_chunks, to_device
 from jaxsiren._compile import jit
 from jaxsiren.network import Network, as_batch, detectors_by_vmap, whitened_strain
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
@@ -211,16 +211,28 @@ def marginal_fisher(
             raise ValueError(f"prior width of {p} must be >= 0 (0: known exactly; inf: free), got {s!r}")
     free = [p for p in wrt if p not in keep and prior.get(p, jnp.inf) > 0]
     fim = jnp.asarray(fim)
-    ik = jnp.array([wrt.index(p) for p in keep])
-    f_kk = fim[..., ik[:, None], ik[None, :]]
+    ik = tuple(wrt.index(p) for p in keep)
     if not free:
+        f_kk = fim[..., jnp.asarray(ik)[:, None], jnp.asarray(ik)[None, :]]
         zeros = jnp.zeros(fim.shape[:-2])
         return MarginalFisher(f_kk, keep, zeros, jnp.ones(fim.shape[:-2]), zeros.astype(bool))
-    inn = jnp.array([wrt.index(p) for p in free])
-    precision = jnp.array(
-        [1.0 / prior[p] ** 2 if p in prior and jnp.isfinite(prior[p]) else 0.0 for p in free]
-    )
-    a = fim[..., inn[:, None], inn[None, :]] + jnp.diag(precision)
+    inn = tuple(wrt.index(p) for p in free)
+    # Widths as inputs (as_traced), so a new width is not a new program.
+    widths = [prior.get(p, jnp.inf) for p in free]
+    precision = as_traced([1.0 / w**2 if jnp.isfinite(w) else 0.0 for w in widths])
+    schur, rel_error, condition = _schur_complement(fim, ik, inn, precision)
+    flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
+    return MarginalFisher(schur, keep, rel_error, condition, flag)
+
+
+@jit
+def _schur_complement(fim, ik, inn, precision):
+    """(Schur complement onto indices `ik`, rel_error, condition) with the nuisance block
+    `inn` (+ diag(precision)) pseudo-inverted after Jacobi scaling: one compiled program."""
+    fim = jnp.asarray(fim)
+    ik, inn = jnp.asarray(ik), jnp.asarray(inn)
+    f_kk = fim[..., ik[:, None], ik[None, :]]
+    a = fim[..., inn[:, None], inn[None, :]] + jnp.diag(jnp.stack([jnp.asarray(x, float) for x in precision]))
     b = fim[..., ik[:, None], inn[None, :]]
     d = jnp.sqrt(jnp.maximum(jnp.diagonal(a, axis1=-2, axis2=-1), 1e-300))
     scaled = a / (d[..., :, None] * d[..., None, :])
@@ -229,11 +241,9 @@ def marginal_fisher(
     ok = lam > 1e-14 * top
     inv_lam = jnp.where(ok, 1.0 / jnp.where(ok, lam, 1.0), 0.0)
     inv_scaled = jnp.einsum("...ij,...j,...kj->...ik", vec, inv_lam, vec)
-    eye = jnp.eye(len(free))
+    eye = jnp.eye(inn.shape[0])
     rel_error = jnp.max(jnp.abs(scaled @ inv_scaled - eye), axis=(-2, -1))
     condition = top[..., 0] / jnp.maximum(jnp.min(jnp.abs(lam), axis=-1), 1e-300 * top[..., 0])
     bs = b / d[..., None, :]
     schur = f_kk - bs @ inv_scaled @ jnp.swapaxes(bs, -1, -2)
-    schur = 0.5 * (schur + jnp.swapaxes(schur, -1, -2))
-    flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
-    return MarginalFisher(schur, keep, rel_error, condition, flag)
+    return 0.5 * (schur + jnp.swapaxes(schur, -1, -2)), rel_error, condition

@@ -99,9 +99,16 @@ def subset_errors(
 ):
     """Fisher errors for `n_resample` random subsets of each size (without replacement)."""
     names = _check_names(cosmo, params)
+    sizes = tuple(int(n) for n in sizes)
+    if max(sizes) > np.shape(z)[0]:
+        raise ValueError(f"subset sizes up to {max(sizes)} but the catalog has {np.shape(z)[0]} events")
+    sig = _subset_sigmas(key, as_traced(cosmo), z, sigma, sizes, int(n_resample), names)
+    return SubsetErrors(sizes=np.asarray(sizes), sigmas=np.asarray(sig), names=names)
+
+
+@jit
+def _subset_sigmas(key, cosmo, z, sigma, sizes, n_resample, names):
     z, sigma = jnp.asarray(z, dtype=float), jnp.asarray(sigma, dtype=float)
-    if max(sizes) > z.shape[0]:
-        raise ValueError(f"subset sizes up to {max(sizes)} but the catalog has {z.shape[0]} events")
     jac = jax.jacfwd(lambda p: luminosity_distance(with_values(cosmo, names, p), z))(
         cosmology_values(cosmo, names)
     )
@@ -114,8 +121,7 @@ def subset_errors(
         cum = jnp.cumsum(contrib[perm], axis=0)[jnp.asarray(sizes) - 1]
         return jnp.sqrt(jnp.diagonal(invert_fisher(cum).cov, axis1=-2, axis2=-1))
 
-    sig = jax.vmap(one)(jax.random.split(key, n_resample))
-    return SubsetErrors(sizes=np.asarray(sizes), sigmas=np.asarray(sig), names=names)
+    return jax.vmap(one)(jax.random.split(key, n_resample))
 
 
 def events_for_precision(sizes, rel_sigma, target=0.01):
@@ -255,6 +261,13 @@ def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_war
     return pos, div, x_map
 
 
+@jax.jit
+def _diagnostics(pos):
+    """(R-hat, ESS) of chains (n_chains, n_samples, k): one program, not ~60 eager ones."""
+    blackjax = _blackjax()
+    return blackjax.rhat(pos, chain_axis=0, sample_axis=1), blackjax.ess(pos, chain_axis=0, sample_axis=1)
+
+
 def sample_posterior(
     key,
     cosmo: Cosmology,
@@ -299,9 +312,7 @@ def sample_posterior(
         n_samples=int(n_samples),
         vectorized=chain_method == "vectorized",
     )
-    blackjax = _blackjax()
-    rhat = np.asarray(blackjax.rhat(pos, chain_axis=0, sample_axis=1))
-    ess = np.asarray(blackjax.ess(pos, chain_axis=0, sample_axis=1))
+    rhat, ess = (np.asarray(x) for x in _diagnostics(pos))
     flat = np.asarray(pos).reshape(-1, len(names))
     converged = bool(np.all(rhat <= RHAT_MAX))
     if not converged:

@@ -26,6 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsiren._checks import require_x64
+from jaxsiren._chunks import as_traced
+from jaxsiren._compile import jit
 from jaxsiren.cosmology import Cosmology
 from jaxsiren.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
 from jaxsiren.fisher import fisher_matrix, invert_fisher
@@ -54,6 +56,11 @@ _SOURCE_BLOCK = 2048
 
 def bns_rate_per_yr(cosmo: Cosmology, pop: Population, local_rate=DEFAULT_LOCAL_RATE, n_z: int = 4001):
     """All-sky BNS mergers per observer-frame year on (0, z_max) for local rate R0 [Gpc^-3 yr^-1]."""
+    return _bns_rate_per_yr(*as_traced((cosmo, pop, local_rate)), int(n_z))
+
+
+@jit
+def _bns_rate_per_yr(cosmo, pop, local_rate, n_z):
     z = jnp.linspace(0.0, pop.z_max, n_z)
     density = redshift_density(cosmo, pop, z) / merger_rate(cosmo, pop, 0.0)  # Mpc^3 per unit z
     return local_rate * 1e-9 * jnp.trapezoid(density, z)
