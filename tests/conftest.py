@@ -1,4 +1,13 @@
-"""Test configuration: float64 on (the library never does it), shared objects built once."""
+"""Test configuration: float64 on (the library never does it), shared objects built once.
+
+Tests that call the CLI in process turn on its compilation cache; it goes to a fresh
+folder of this run (removed at the end), never the user's ~/.cache, so a run here is the
+cold run CI makes and leaves nothing behind.
+"""
+
+import os
+import shutil
+import tempfile
 
 import jax
 
@@ -22,3 +31,20 @@ def net_et():
 @pytest.fixture(scope="session")
 def net_etce():
     return js.network("ET+CE")
+
+
+def pytest_configure(config):
+    if hasattr(config, "workerinput") or "JAXSIREN_CACHE_DIR" in os.environ:
+        return  # an xdist worker (the controller set it) or the caller's own choice
+    folder = tempfile.mkdtemp(prefix="jaxsiren-tests-cache-")
+    config.stash[_CACHE_KEY] = folder
+    os.environ["JAXSIREN_CACHE_DIR"] = folder  # workers and subprocesses start after this
+
+
+def pytest_unconfigure(config):
+    folder = config.stash.get(_CACHE_KEY, None)
+    if folder:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+_CACHE_KEY = pytest.StashKey[str]()
