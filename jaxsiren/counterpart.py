@@ -221,12 +221,15 @@ def _log_band_integral(jet, lo_kev, hi_kev, e_peak_kev, moment):
 
 def log_band_fraction(jet: Jet, inst: Instrument, z, log_e_peak_kev):
     """ln of the observed band flux per unit bolometric energy flux (photons/erg or 1)."""
-    z, log_ep = jnp.broadcast_arrays(jnp.asarray(z, dtype=float), jnp.asarray(log_e_peak_kev, dtype=float))
-    ep = jnp.exp(log_ep)
+    log_ep = jnp.asarray(log_e_peak_kev, dtype=float)
+    z_b, log_ep_b = jnp.broadcast_arrays(jnp.asarray(z, dtype=float), log_ep)
     lo, hi = inst.band_kev
     moment = 0.0 if inst.flux == "photon" else 1.0
-    num = _log_band_integral(jet, lo * (1.0 + z), hi * (1.0 + z), ep, moment)
-    den = _log_band_integral(jet, *(jnp.full_like(z, b) for b in BOLOMETRIC_KEV), ep, 1.0)
+    num = _log_band_integral(jet, lo * (1.0 + z_b), hi * (1.0 + z_b), jnp.exp(log_ep_b), moment)
+    # The bolometric integral depends on E_peak alone: on E_peak's own shape, then broadcast
+    # (a joint-rate block has 513 inclinations against 2,048 x 513 (source, inclination)).
+    ep = jnp.exp(log_ep)
+    den = _log_band_integral(jet, *(jnp.full_like(ep, b) for b in BOLOMETRIC_KEV), ep, 1.0)
     # Rest-frame keV -> erg in the bolometric energy; photon counts carry 1/KEV_ERG.
     return num - den - (jnp.log(KEV_ERG) if inst.flux == "photon" else 0.0)
 
