@@ -7,7 +7,6 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
@@ -36,31 +35,26 @@ def _comparable(path):
 def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
     """reproduce --fast end to end; then a second run, SIGKILLed (no cleanup runs) once its
     catalogs are stored, resumed with --resume: it must reuse the stored stages, never a
-    partial file, and end with the uninterrupted run's results.json."""
+    partial file, and end with the uninterrupted run's results.json.
+
+    The runs share the CLI's compilation cache (this test run's folder, conftest.py): the
+    first compiles cold, the killed one reads the programs back, as a user's second run
+    does, so the kill lands on a warm run."""
     out, part = tmp_path / "results", tmp_path / "part"
-    cmd = [sys.executable, "-m", "jaxsiren.cli", "--quiet", "--no-compile-cache", "reproduce", "--fast"]
+    assert cli.main(["--quiet", "reproduce", "--fast", "--out", str(out)]) == 0
+    cmd = [sys.executable, "-m", "jaxsiren.cli", "--quiet", "reproduce", "--fast"]
     victim = subprocess.Popen(
         [*cmd, "--out", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
-    killed = []
-
-    def kill_after_catalogs():  # runs beside the uninterrupted run below
-        deadline = time.monotonic() + 600
-        while not (part / "stages" / "catalog_D-jet.pkl").exists():  # the last catalog
-            if victim.poll() is not None or time.monotonic() > deadline:
-                return
-            time.sleep(0.2)
-        time.sleep(1.0)
-        os.kill(victim.pid, signal.SIGKILL)
-        killed.append(victim.wait())
-
-    watcher = threading.Thread(target=kill_after_catalogs)
-    watcher.start()
-    assert cli.main(["--quiet", "--no-compile-cache", "reproduce", "--fast", "--out", str(out)]) == 0
-    watcher.join()
-    assert killed == [-signal.SIGKILL]
+    deadline = time.monotonic() + 600
+    while not (part / "stages" / "catalog_D-jet.pkl").exists():  # the last catalog
+        assert victim.poll() is None and time.monotonic() < deadline, "the run ended before its catalogs"
+        time.sleep(0.1)
+    time.sleep(0.5)
+    os.kill(victim.pid, signal.SIGKILL)
+    assert victim.wait() == -signal.SIGKILL
     assert not (part / "results.json").exists()
-    args = ["--quiet", "--no-compile-cache", "reproduce", "--fast", "--resume", "--out", str(part)]
+    args = ["--quiet", "reproduce", "--fast", "--resume", "--out", str(part)]
     assert cli.main(args) == 0
     assert _comparable(part / "results.json") == _comparable(out / "results.json")
     resumed = json.loads((part / "results.json").read_text())["resumed_units"]
