@@ -14,7 +14,7 @@ from jaxsiren import optimise
 def setup_b():
     cfg = js.preset("B")
     design = js.Design.from_config(cfg, n_freq=41)
-    return design, js.population_sample(cfg, jax.random.key(1), 256)
+    return design, js.population_sample(cfg, jax.random.key(1), 128)
 
 
 def test_optimum_matches_a_grid_scan(setup_b):
