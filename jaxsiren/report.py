@@ -3,9 +3,15 @@
 Writes the catalogs (CSV), every figure (PNG and PDF; the fast run PNG only),
 ``results.json`` (machine-readable, each number beside the paper's under ``paper``) and
 ``REPORT.md`` (the same numbers in tables with relative differences and Monte-Carlo
-scatter, the figures embedded, versions, seed and wall time per stage). Files appear complete or not at all.
+scatter, the figures embedded, versions, seed and wall time per stage). Files appear
+complete or not at all.
+
+The run is `STAGES`: a list of `Stage`s (a name, the stages whose outputs it needs, and a
+function of the shared `Run`), so a study adds a stage rather than lines in one function;
+each stage's units of work go through the `StageStore`, which is what resuming reuses.
 """
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -13,7 +19,7 @@ import pickle
 import platform
 import time
 import warnings
-from contextlib import contextmanager
+from collections.abc import Callable
 from importlib import resources
 from importlib.metadata import version
 from pathlib import Path
@@ -131,6 +137,213 @@ def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, lambda f: f.write(text.encode()))
 
 
+@dataclasses.dataclass
+class Run:
+    """What the stages of one `reproduce` run share: where it writes, its sizes and seed,
+    its stage store, its progress callback, and what the finished stages made (`made`,
+    by stage name)."""
+
+    out: Path
+    st: Settings
+    seed: int
+    store: StageStore
+    report: Callable[[str, int, int], None]
+    made: dict = dataclasses.field(default_factory=dict)
+    figures: list = dataclasses.field(default_factory=list)
+
+    def cfg_of(self, name: str, s: int | None = None):
+        """The preset `name` at this run's sizes (seed `s`, default the run's)."""
+        return preset(name).replace(
+            n_events=self.st.n_events,
+            seed=self.seed if s is None else s,
+            implied_prior_sources=self.st.implied_prior_sources,
+        )
+
+    def fig(self, f, name: str) -> None:
+        for p in plotting.save(f, self.out / "figures" / name, formats=self.st.figure_formats):
+            if p.suffix == ".png":
+                self.figures.append(str(p.relative_to(self.out)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    """One step of the paper: `run(Run)` reads the outputs of the stages it `needs` from
+    ``Run.made`` and returns its own (kept under its name); its units of work go through
+    the run's `StageStore`, so a resumed run reuses them."""
+
+    name: str
+    needs: tuple[str, ...]
+    run: Callable[[Run], object]
+
+
+def _catalogs(r: Run) -> dict:
+    """Catalogs A-D and the variants of Sec. 5, written as CSV."""
+    names = list(PAPER_CONFIGS) + sorted(
+        {v for group in FURTHER.values() for v in group.values()} - set(PAPER_CONFIGS)
+    )
+    cats = {}
+    for i, name in enumerate(names):
+        r.report("catalogs", i, len(names))
+        cats[name] = r.store(f"catalog_{name}", lambda name=name: pipeline.simulate(r.cfg_of(name)))
+        write_catalog(cats[name], r.out / "catalogs" / f"{name}.csv")
+    r.report("catalogs", len(names), len(names))
+    return cats
+
+
+def _scatter(r: Run) -> dict:
+    """Catalog-to-catalog scatter: A-D with further seeds (statistics, Fisher, GP depth)."""
+    extra = {k: [] for k in PAPER_CONFIGS}
+    seeds = [r.seed + 1 + j for j in range(r.st.scatter_seeds)]
+    total = len(seeds) * len(PAPER_CONFIGS)
+    for j, s in enumerate(seeds):
+        for i, k in enumerate(PAPER_CONFIGS):
+            r.report("scatter", j * len(PAPER_CONFIGS) + i, total)
+            extra[k].append(r.store(f"scatter_{k}_{s}", lambda k=k, s=s: _scatter_entry(r.cfg_of(k, s))))
+    r.report("scatter", total, total)
+    return extra
+
+
+def _lcdm(r: Run) -> dict:
+    """Lambda-CDM of A-D: Fisher, subsets, NUTS (chains written for arviz); warnings kept."""
+    cats, lcdm, run_warnings = r.made["catalogs"], {}, []
+    for i, k in enumerate(PAPER_CONFIGS):
+        r.report("lcdm", i, 4)
+
+        # A chain that does not converge is reported as such (Posterior.converged and the
+        # report's table), not a reason to abandon the run: keep its warning as a record.
+        def analyse(k=k):
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", RuntimeWarning)
+                res = pipeline.lcdm_analysis(cats[k], r.cfg_of(k), n_resample=r.st.n_resample, nuts=r.st.nuts)
+            return res, [f"{k}: {w.message}" for w in caught]
+
+        lcdm[k], caught = r.store(f"lcdm_{k}", analyse)
+        run_warnings += caught
+        (r.out / "chains").mkdir(parents=True, exist_ok=True)
+        for label in ("mcmc", "mcmc_sigma0"):  # readable by arviz.from_dict (read_chains)
+            write_chains(lcdm[k][label], r.out / "chains" / f"{k}_{label}.npz")
+    r.report("lcdm", 4, 4)
+    return {"by_config": lcdm, "warnings": run_warnings}
+
+
+def _gp(r: Run) -> dict:
+    """GP H(z) of A-D and the OHD reconstruction."""
+    cats, gps = r.made["catalogs"], {}
+    for i, k in enumerate(PAPER_CONFIGS):
+        r.report("gp", i, 5)
+        gps[k] = r.store(
+            f"gp_{k}", lambda k=k: pipeline.gp_analysis(cats[k], r.cfg_of(k), n_starts=r.st.gp_starts)
+        )
+    ohd = r.store("ohd", pipeline.ohd_analysis)
+    r.report("gp", 5, 5)
+    return {"by_config": gps, "ohd": ohd}
+
+
+def _further(r: Run) -> dict:
+    """Further comparisons of Sec. 5: the Fisher of each variant catalog."""
+    cats, further = r.made["catalogs"], {}
+    for group, members in FURTHER.items():
+        further[group] = {}
+        for label, name in members.items():
+            paper = pipeline.PAPER_FURTHER[name]
+            further[group][label] = {
+                **pipeline.fisher_summary(cats[name], r.cfg_of(name)),
+                "mean_rel_error": float(np.mean(cats[name].sigma_inst / cats[name].dl)),
+                "paper": {"sigma_H0_over_H0": paper[0], "sigma_Om": paper[1]},
+            }
+    return further
+
+
+def _figures(r: Run) -> None:
+    """Every figure of the paper (`Run.figures` lists the PNGs)."""
+    cats, lcdm = r.made["catalogs"], r.made["lcdm"]["by_config"]
+    gps, ohd = r.made["gp"]["by_config"], r.made["gp"]["ohd"]
+    a = r.cfg_of("A")
+    r.fig(
+        plotting.plot_sigma_vs_v(pipeline.sigma_vs_v_study(n_angles=r.st.n_angles, seed=r.seed)), "sigma_vs_v"
+    )
+    r.fig(
+        plotting.plot_redshift_distributions(
+            {"ET+CE": {"A": cats["A"], "B": cats["B"]}, "ET": {"C": cats["C"], "D": cats["D"]}},
+            pipeline.theory_redshift_curve(a),
+        ),
+        "z_distribution",
+    )
+    zl = np.linspace(0, 5, 200)
+    panels = {"ET+CE": ({"A": cats["A"], "B": cats["B"]}, 5.0), "ET": ({"C": cats["C"], "D": cats["D"]}, 3.5)}
+    r.fig(plotting.plot_error_z(panels, (zl, pipeline.lensing_curve(zl))), "error_z")
+    fid = {k: (zl, pipeline.fiducial_distance_curve(a, zl)) for k in PAPER_CONFIGS}
+    mock = {k: (cats[k], 4.0 if k in "AB" else 3.0) for k in PAPER_CONFIGS}
+    r.fig(plotting.plot_mock_data(mock, fid), "mock_data")
+    r.fig(plotting.plot_lcdm_errors({k: lcdm[k]["subsets"] for k in PAPER_CONFIGS}, a.H0), "lcdm_error")
+    posts = {
+        k: {"simulation": lcdm[k]["mcmc"], r"$2d_L/\rho$": lcdm[k]["mcmc_sigma0"]} for k in PAPER_CONFIGS
+    }
+    r.fig(plotting.plot_posteriors(posts, (a.H0, a.Om)), "mcmc")
+    r.fig(plotting.plot_gp_panels({k: (g["hubble"], g["model"]) for k, g in gps.items()}), "gp")
+    r.fig(
+        plotting.plot_gw_vs_ohd({k: g["hubble"] for k, g in gps.items()}, ohd["data"], ohd["hubble"]),
+        "gw_vs_ohd",
+    )
+    sfr_cats = {"Fiducial": cats["B"], "Kistler": cats["B-kistler"], "Hopkins": cats["B-hopkins"]}
+    sfr_th = {label: pipeline.theory_redshift_curve(r.cfg_of(n)) for label, n in
+              (("Fiducial", "B"), ("Kistler", "B-kistler"), ("Hopkins", "B-hopkins"))}  # fmt: skip
+    r.fig(plotting.plot_sfr_comparison(sfr_cats, sfr_th), "sfr_comparison")
+    varied = {k: (cats[f"{k}-measured"], cats[k]) for k in PAPER_CONFIGS}
+    r.fig(plotting.plot_error_pairs(varied, labels=("varied v-bar", "fixed v-bar")), "error_varied_v")
+    iota = {k: (cats[f"{k}-jet"], cats[k]) for k in ("B", "D")}
+    r.fig(plotting.plot_error_pairs(iota, labels=("iota prior", "v prior")), "error_v_iota_BD")
+
+
+def _counterparts(r: Run) -> dict:
+    """Counterparts as physics (issue 11): nuisance parameters marginalised, joint rates, and
+    a catalog whose events need a detected GRB, analysed with the jet's own prior."""
+    cats, st = r.made["catalogs"], r.st
+    counterparts = {"marginalised": {}, "rates": [], "jet_catalogs": {}}
+    for k in PAPER_CONFIGS:
+        counterparts["marginalised"][k] = r.store(
+            f"marginalised_{k}", lambda k=k: pipeline.marginalised_comparison(cats[k], r.cfg_of(k))
+        )
+    joint = []  # (configuration, JointRates) of each rate case
+    for i, (net_name, jet_name, inst) in enumerate(st.rate_cases):
+        r.report("counterparts", i, len(st.rate_cases))
+        cfg = preset("B" if net_name == "ET+CE" else "D").replace(
+            jet=jet_name, instrument=inst, prior="implied", seed=r.seed
+        )
+        rates = r.store(f"rates_{net_name}_{jet_name}_{inst}",
+                        lambda cfg=cfg: assemble.joint_rates_of(cfg, st.rate_sources))  # fmt: skip
+        joint.append((cfg, rates))
+        counterparts["rates"].append(rates.to_dict())
+    for name in JET_CATALOGS:
+        cj = r.cfg_of(name)
+        # Its implied prior is a rate case's own when the sizes agree: not estimated twice.
+        shared = [rt for c, rt in joint if assemble.same_joint_rates(c, cj)]
+        implied = shared[0] if shared and st.rate_sources == cj.implied_prior_sources else None
+        cat = r.store(f"catalog_{name}", lambda cj=cj, rates=implied: pipeline.simulate(cj, implied=rates))
+        write_catalog(cat, r.out / "catalogs" / f"{name}.csv")
+        counterparts["jet_catalogs"][name] = {
+            **pipeline.fisher_summary(cat, cj),
+            "acceptance_rate": cat.acceptance_rate,
+            "median_z": float(np.median(cat.z)),
+            "mean_sigma_dl_over_dl": float(np.mean(cat.sigma_inst / cat.dl)),
+            "compare_to": name.split("-")[0],
+        }
+    r.report("counterparts", len(st.rate_cases), len(st.rate_cases))
+    return counterparts
+
+
+STAGES = (
+    Stage("catalogs", (), _catalogs),
+    Stage("scatter", (), _scatter),
+    Stage("lcdm", ("catalogs",), _lcdm),
+    Stage("gp", ("catalogs",), _gp),
+    Stage("further", ("catalogs",), _further),
+    Stage("figures", ("catalogs", "lcdm", "gp"), _figures),
+    Stage("counterparts", ("catalogs",), _counterparts),
+)
+"""The paper end to end, in order; each stage's wall time is reported under its name."""
+
+
 def reproduce(
     out: str | Path = "jaxsiren-results",
     *,
@@ -140,7 +353,8 @@ def reproduce(
     resume: bool = False,
     settings: dict | None = None,
 ) -> dict:
-    """Run the whole paper into `out`; returns the results dictionary (also results.json).
+    """Run the whole paper (`STAGES`) into `out`; returns the results dictionary (also
+    results.json).
 
     `progress(stage, i, n)` is called as work proceeds (the CLI draws bars with it).
     Every catalog, scatter seed, Lambda-CDM analysis and GP is kept in ``out/stages``
@@ -156,165 +370,22 @@ def reproduce(
     (out / "figures").mkdir(exist_ok=True)
     st = Settings(fast, **(settings or {}))
     store = StageStore(out, {"settings": _clean(vars(st)), "seed": seed, "code": code_version()}, resume)
+    run = Run(out, st, seed, store, progress or (lambda stage, i, n: None))
     wall: dict[str, float] = {}
-    figures: list[str] = []
-    report = progress or (lambda stage, i, n: None)
-
-    @contextmanager
-    def stage(name):
+    for stage in STAGES:
+        missing = [n for n in stage.needs if n not in run.made]
+        if missing:
+            raise RuntimeError(f"stage {stage.name!r} needs {missing}, which come later in STAGES")
         t0 = time.perf_counter()
-        yield
-        wall[name] = round(time.perf_counter() - t0, 2)
-
-    def fig(f, name):
-        for p in plotting.save(f, out / "figures" / name, formats=st.figure_formats):
-            if p.suffix == ".png":
-                figures.append(str(p.relative_to(out)))
-
-    def cfg_of(name, s=seed):
-        return preset(name).replace(
-            n_events=st.n_events, seed=s, implied_prior_sources=st.implied_prior_sources
-        )
-
-    # 1. Catalogs A-D and the variants of Sec. 5.
-    names = list(PAPER_CONFIGS) + sorted(
-        {v for group in FURTHER.values() for v in group.values()} - set(PAPER_CONFIGS)
-    )
-    cats = {}
-    with stage("catalogs"):
-        for i, name in enumerate(names):
-            report("catalogs", i, len(names))
-            cats[name] = store(f"catalog_{name}", lambda name=name: pipeline.simulate(cfg_of(name)))
-            write_catalog(cats[name], out / "catalogs" / f"{name}.csv")
-        report("catalogs", len(names), len(names))
-    # 2. Catalog-to-catalog scatter: A-D with further seeds (statistics, Fisher, GP depth).
-    extra = {k: [] for k in PAPER_CONFIGS}
-    with stage("scatter"):
-        seeds = [seed + 1 + j for j in range(st.scatter_seeds)]
-        total = len(seeds) * len(PAPER_CONFIGS)
-        for j, s in enumerate(seeds):
-            for i, k in enumerate(PAPER_CONFIGS):
-                report("scatter", j * len(PAPER_CONFIGS) + i, total)
-                extra[k].append(store(f"scatter_{k}_{s}", lambda k=k, s=s: _scatter_entry(cfg_of(k, s))))
-        report("scatter", total, total)
-    # 3. Lambda-CDM: Fisher, subsets, NUTS.
-    lcdm, run_warnings = {}, []
-    with stage("lcdm"):
-        for i, k in enumerate(PAPER_CONFIGS):
-            report("lcdm", i, 4)
-
-            # A chain that does not converge is reported as such (Posterior.converged and the
-            # report's table), not a reason to abandon the run: keep its warning as a record.
-            def analyse(k=k):
-                with warnings.catch_warnings(record=True) as caught:
-                    warnings.simplefilter("always", RuntimeWarning)
-                    res = pipeline.lcdm_analysis(cats[k], cfg_of(k), n_resample=st.n_resample, nuts=st.nuts)
-                return res, [f"{k}: {w.message}" for w in caught]
-
-            lcdm[k], caught = store(f"lcdm_{k}", analyse)
-            run_warnings += caught
-            (out / "chains").mkdir(parents=True, exist_ok=True)
-            for label in ("mcmc", "mcmc_sigma0"):  # readable by arviz.from_dict (read_chains)
-                write_chains(lcdm[k][label], out / "chains" / f"{k}_{label}.npz")
-        report("lcdm", 4, 4)
-    # 4. GP H(z) and OHD.
-    gps = {}
-    with stage("gp"):
-        for i, k in enumerate(PAPER_CONFIGS):
-            report("gp", i, 5)
-            gps[k] = store(
-                f"gp_{k}", lambda k=k: pipeline.gp_analysis(cats[k], cfg_of(k), n_starts=st.gp_starts)
-            )
-        ohd = store("ohd", pipeline.ohd_analysis)
-        report("gp", 5, 5)
-    # 5. Further comparisons (Fisher of each variant catalog).
-    further = {}
-    with stage("further"):
-        for group, members in FURTHER.items():
-            further[group] = {}
-            for label, name in members.items():
-                paper = pipeline.PAPER_FURTHER[name]
-                further[group][label] = {
-                    **pipeline.fisher_summary(cats[name], cfg_of(name)),
-                    "mean_rel_error": float(np.mean(cats[name].sigma_inst / cats[name].dl)),
-                    "paper": {"sigma_H0_over_H0": paper[0], "sigma_Om": paper[1]},
-                }
-    # 6. Figures.
-    with stage("figures"):
-        a = cfg_of("A")
-        fig(
-            plotting.plot_sigma_vs_v(pipeline.sigma_vs_v_study(n_angles=st.n_angles, seed=seed)), "sigma_vs_v"
-        )
-        fig(
-            plotting.plot_redshift_distributions(
-                {"ET+CE": {"A": cats["A"], "B": cats["B"]}, "ET": {"C": cats["C"], "D": cats["D"]}},
-                pipeline.theory_redshift_curve(a),
-            ),
-            "z_distribution",
-        )
-        zl = np.linspace(0, 5, 200)
-        panels = {
-            "ET+CE": ({"A": cats["A"], "B": cats["B"]}, 5.0),
-            "ET": ({"C": cats["C"], "D": cats["D"]}, 3.5),
-        }
-        fig(plotting.plot_error_z(panels, (zl, pipeline.lensing_curve(zl))), "error_z")
-        fid = {k: (zl, pipeline.fiducial_distance_curve(a, zl)) for k in PAPER_CONFIGS}
-        mock = {k: (cats[k], 4.0 if k in "AB" else 3.0) for k in PAPER_CONFIGS}
-        fig(plotting.plot_mock_data(mock, fid), "mock_data")
-        fig(plotting.plot_lcdm_errors({k: lcdm[k]["subsets"] for k in PAPER_CONFIGS}, a.H0), "lcdm_error")
-        posts = {
-            k: {"simulation": lcdm[k]["mcmc"], r"$2d_L/\rho$": lcdm[k]["mcmc_sigma0"]} for k in PAPER_CONFIGS
-        }
-        fig(plotting.plot_posteriors(posts, (a.H0, a.Om)), "mcmc")
-        fig(plotting.plot_gp_panels({k: (g["hubble"], g["model"]) for k, g in gps.items()}), "gp")
-        fig(
-            plotting.plot_gw_vs_ohd({k: g["hubble"] for k, g in gps.items()}, ohd["data"], ohd["hubble"]),
-            "gw_vs_ohd",
-        )
-        sfr_cats = {"Fiducial": cats["B"], "Kistler": cats["B-kistler"], "Hopkins": cats["B-hopkins"]}
-        sfr_th = {label: pipeline.theory_redshift_curve(cfg_of(n)) for label, n in
-                  (("Fiducial", "B"), ("Kistler", "B-kistler"), ("Hopkins", "B-hopkins"))}  # fmt: skip
-        fig(plotting.plot_sfr_comparison(sfr_cats, sfr_th), "sfr_comparison")
-        varied = {k: (cats[f"{k}-measured"], cats[k]) for k in PAPER_CONFIGS}
-        fig(plotting.plot_error_pairs(varied, labels=("varied v-bar", "fixed v-bar")), "error_varied_v")
-        iota = {k: (cats[f"{k}-jet"], cats[k]) for k in ("B", "D")}
-        fig(plotting.plot_error_pairs(iota, labels=("iota prior", "v prior")), "error_v_iota_BD")
-    # 7. Counterparts as physics (issue 11): nuisance parameters marginalised, joint rates,
-    # and a catalog whose events need a detected GRB, analysed with the jet's own prior.
-    counterparts = {"marginalised": {}, "rates": [], "jet_catalogs": {}}
-    with stage("counterparts"):
-        for k in PAPER_CONFIGS:
-            counterparts["marginalised"][k] = store(
-                f"marginalised_{k}", lambda k=k: pipeline.marginalised_comparison(cats[k], cfg_of(k))
-            )
-        joint = []  # (configuration, JointRates) of each rate case
-        for i, (net_name, jet_name, inst) in enumerate(st.rate_cases):
-            report("counterparts", i, len(st.rate_cases))
-            cfg = preset("B" if net_name == "ET+CE" else "D").replace(
-                jet=jet_name, instrument=inst, prior="implied", seed=seed
-            )
-            rates = store(f"rates_{net_name}_{jet_name}_{inst}",
-                          lambda cfg=cfg: assemble.joint_rates_of(cfg, st.rate_sources))  # fmt: skip
-            joint.append((cfg, rates))
-            counterparts["rates"].append(rates.to_dict())
-        for name in JET_CATALOGS:
-            cj = cfg_of(name)
-            # Its implied prior is a rate case's own when the sizes agree: not estimated twice.
-            shared = [r for c, r in joint if assemble.same_joint_rates(c, cj)]
-            implied = shared[0] if shared and st.rate_sources == cj.implied_prior_sources else None
-            cat = store(f"catalog_{name}", lambda cj=cj, rates=implied: pipeline.simulate(cj, implied=rates))
-            write_catalog(cat, out / "catalogs" / f"{name}.csv")
-            counterparts["jet_catalogs"][name] = {
-                **pipeline.fisher_summary(cat, cfg_of(name)),
-                "acceptance_rate": cat.acceptance_rate,
-                "median_z": float(np.median(cat.z)),
-                "mean_sigma_dl_over_dl": float(np.mean(cat.sigma_inst / cat.dl)),
-                "compare_to": name.split("-")[0],
-            }
-        report("counterparts", len(st.rate_cases), len(st.rate_cases))
-    results = _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall)
-    results["counterparts"] = counterparts
-    results["warnings"] = run_warnings
+        run.made[stage.name] = stage.run(run)
+        wall[stage.name] = round(time.perf_counter() - t0, 2)
+    made = run.made
+    results = _collect(
+        made["catalogs"], made["scatter"], made["lcdm"]["by_config"], made["gp"]["by_config"],
+        made["further"], run.figures, st, seed, wall,
+    )  # fmt: skip
+    results["counterparts"] = made["counterparts"]
+    results["warnings"] = made["lcdm"]["warnings"]
     results["resumed_units"] = store.loaded
     _write_text(out / "results.json", json.dumps(_clean(results), indent=1))
     _write_text(out / "REPORT.md", render_report(results))

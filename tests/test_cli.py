@@ -127,3 +127,12 @@ def test_every_help_prints(capsys):
             parser.parse_args([*argv, "--help"])
         assert stop.value.code == 0, argv
         assert "usage:" in capsys.readouterr().out
+
+
+def test_reproduce_stages_come_after_what_they_need():
+    from jaxsiren import report
+
+    names = [s.name for s in report.STAGES]
+    assert len(set(names)) == len(names)
+    for i, stage in enumerate(report.STAGES):
+        assert set(stage.needs) <= set(names[:i]), stage.name
