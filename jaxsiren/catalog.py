@@ -141,7 +141,7 @@ MAX_BATCH_COUNTERPART = 16384
 """The same when a GRB must be detected too: ~2e-4 of sources are kept and only those
 with a GRB pay for an SNR, so a batch costs its draws (16,384 sources: ~1.5 MB); larger
 batches cut the per-batch overhead of the ~5x10^5 draws a 100-event catalog needs
-(2.6 s against 3.3 s at 4,096, B-jet-gbm)."""
+(B-jet-gbm, warm: 2.9 s against 3.0 s at 4,096, drawn in `DRAW_BLOCK`s)."""
 
 
 DRAW_BLOCK = 4096
@@ -162,12 +162,11 @@ def next_batch(remaining: int, n_kept: int, drawn: int, largest: int) -> int:
     return int(min(size, largest))
 
 
-def _draw_batch(key, start: int, size: int, table, population, inclination, cosmo) -> Sources:
-    """Sources start..start+size-1, drawn `DRAW_BLOCK` at a time (host arrays)."""
-    stop = start + size
+def _draw_batch(key, idx: np.ndarray, table, population, inclination, cosmo) -> Sources:
+    """Sources number `idx`, drawn `DRAW_BLOCK` at a time (host arrays)."""
     blocks = [
-        draw_sources(key, np.arange(lo, min(lo + DRAW_BLOCK, stop)), table, population, inclination, cosmo)
-        for lo in range(start, stop, DRAW_BLOCK)
+        draw_sources(key, idx[lo : lo + DRAW_BLOCK], table, population, inclination, cosmo)
+        for lo in range(0, idx.size, DRAW_BLOCK)
     ]
     return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *blocks)
 
@@ -235,7 +234,7 @@ def simulate_catalog(
             raise RuntimeError(f"only {n_kept} of {n_events} events detected in {drawn} draws (max_draws)")
         size = next_batch(n_events - n_kept, n_kept, drawn, batch_size)
         idx = np.arange(drawn, drawn + size)
-        src = _draw_batch(key_src, drawn, size, table, population, inclination, cosmo)
+        src = _draw_batch(key_src, idx, table, population, inclination, cosmo)
         if counterpart is None:
             rho = np.asarray(snr(src.params, network, devices=devices))
             hit = np.nonzero(rho > snr_threshold)[0]
@@ -250,7 +249,7 @@ def simulate_catalog(
                     snr(jax.tree.map(lambda x, g=grb: np.asarray(x)[g], src.params), network, devices=devices)
                 )
             hit = grb[rho[grb] > snr_threshold]
-        kept.append((np.asarray(idx)[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))
+        kept.append((idx[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))
         n_kept += hit.size
         drawn += size
         if progress is not None:

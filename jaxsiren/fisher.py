@@ -14,10 +14,11 @@ or ``ln_mc``, ``eta``, ``theta``, ``phi``, ``psi`` [rad], ``v`` or ``iota`` [rad
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh, map_chunks, to_device
+from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
 from jaxsiren._compile import jit
 from jaxsiren.network import Network, as_batch, detectors_by_vmap, whitened_strain
 from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
@@ -217,9 +218,9 @@ def marginal_fisher(
         zeros = jnp.zeros(fim.shape[:-2])
         return MarginalFisher(f_kk, keep, zeros, jnp.ones(fim.shape[:-2]), zeros.astype(bool))
     inn = tuple(wrt.index(p) for p in free)
-    # Widths as inputs (as_traced), so a new width is not a new program.
-    widths = [prior.get(p, jnp.inf) for p in free]
-    precision = as_traced([1.0 / w**2 if jnp.isfinite(w) else 0.0 for w in widths])
+    # One array input, so a new width is not a new program (widths are concrete: checked above).
+    widths = [prior.get(p, np.inf) for p in free]
+    precision = np.array([1.0 / w**2 if np.isfinite(w) else 0.0 for w in widths], dtype=float)
     schur, rel_error, condition = _schur_complement(fim, ik, inn, precision)
     flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
     return MarginalFisher(schur, keep, rel_error, condition, flag)
@@ -232,7 +233,7 @@ def _schur_complement(fim, ik, inn, precision):
     fim = jnp.asarray(fim)
     ik, inn = jnp.asarray(ik), jnp.asarray(inn)
     f_kk = fim[..., ik[:, None], ik[None, :]]
-    a = fim[..., inn[:, None], inn[None, :]] + jnp.diag(jnp.stack([jnp.asarray(x, float) for x in precision]))
+    a = fim[..., inn[:, None], inn[None, :]] + jnp.diag(precision)
     b = fim[..., ik[:, None], inn[None, :]]
     d = jnp.sqrt(jnp.maximum(jnp.diagonal(a, axis1=-2, axis2=-1), 1e-300))
     scaled = a / (d[..., :, None] * d[..., None, :])

@@ -192,10 +192,10 @@ def _product_root(grid: ProductGrid, f_low, f_upper):
     return f, 2.0 * f ** (7.0 / 6.0) * root
 
 
-# Chunks of at most this many events (the chunks of batches under DEFAULT_CHUNK = 256,
-# where compiling dominates) compute the detectors as one ``vmap``: a smaller program,
-# ~35% less compile time. Full chunks unroll them, which runs ~15% faster on the CPU
-# (ET+CE (d_L, v) Fisher, 256 events per chunk). The two agree to rounding (tested).
+# Chunks of at most this many events compute the detectors as one ``vmap``: a smaller
+# program, ~35% less compile time. Full 256-event chunks unroll them, which runs ~15%
+# faster on the CPU (ET+CE (d_L, v) Fisher). The two agree to rounding (tested). (A
+# separate choice from `_chunks.QUICK_BELOW`, which sets the LLVM optimisation level.)
 VMAP_DETECTORS_MAX_CHUNK = 128
 
 # The fields of `Detector` that differ between the detectors of a network, in its order.
