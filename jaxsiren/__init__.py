@@ -59,6 +59,8 @@ from jaxsiren.waveform import (
     f_lso,
     pn_phase,
     strain,
+    strain_envelope,
+    strain_phase,
     time_to_merger,
 )
 
@@ -141,6 +143,8 @@ __all__ = [
     "redshift_at_time",
     "snr",
     "strain",
+    "strain_envelope",
+    "strain_phase",
     "time_to_merger",
     "whitened_strain",
 ]

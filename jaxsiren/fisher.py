@@ -21,7 +21,7 @@ from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
 from jaxsiren._compile import jit
 from jaxsiren.network import Network, as_batch, detectors_by_vmap, whitened_strain
-from jaxsiren.waveform import PARAMETER_NAMES, SourceParams
+from jaxsiren.waveform import PARAMETER_NAMES, PHASE_FREE_FIELDS, SourceParams
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
 _PARAMETERS = {
@@ -74,6 +74,16 @@ def with_parameters(ev: SourceParams, wrt: tuple[str, ...], values) -> SourcePar
     return ev
 
 
+def needs_phase(wrt: tuple[str, ...]) -> bool:
+    """Whether the Fisher matrix over `wrt` needs the strain's phase.
+
+    Over parameters the phase Phi_I(f) does not depend on (`PHASE_FREE_FIELDS`: d_L, v,
+    psi and their reparametrisations), every derivative of h = |h| e^{i Phi} is
+    e^{i Phi} times that of the envelope, so Re(d_i h^* d_j h) is the envelope's.
+    """
+    return not all(_PARAMETERS[p][0] in PHASE_FREE_FIELDS for p in wrt)
+
+
 def event_fisher(
     ev: SourceParams,
     net: Network,
@@ -84,11 +94,15 @@ def event_fisher(
     """The (k, k) Fisher matrix of one event (scalar fields) over `wrt`: pure, for vmap/grad.
 
     `vmap_detectors`: see `jaxsiren.network.whitened_strain` (same result to rounding).
+    When no parameter of `wrt` moves the phase (the paper's (d_L, v), and psi), the
+    Jacobian is that of the strain envelope (`needs_phase`): the unimodular phase factor
+    cancels in every entry, exactly.
     """
+    phase = needs_phase(wrt)
 
     def strains(theta):
         ev_theta = with_parameters(ev, wrt, theta)
-        return whitened_strain(ev_theta, net, earth_rotation, vmap_detectors).reshape(-1)
+        return whitened_strain(ev_theta, net, earth_rotation, vmap_detectors, phase).reshape(-1)
 
     jac = jax.jacfwd(strains)(parameter_values(ev, wrt))  # complex (n_det * n_freq, k)
     fim = jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))

@@ -32,7 +32,7 @@ from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
 from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights, stack_grids
-from jaxsiren.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain
+from jaxsiren.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain, strain_envelope
 
 RULES = ("product", "simpson")
 
@@ -203,7 +203,11 @@ _GEOMETRY = ("longitude", "latitude", "gamma", "zeta", "noise_scale")
 
 
 def whitened_strain(
-    ev: SourceParams, net: Network, earth_rotation: bool = True, vmap_detectors: bool = False
+    ev: SourceParams,
+    net: Network,
+    earth_rotation: bool = True,
+    vmap_detectors: bool = False,
+    phase: bool = True,
 ):
     """Whitened strains of one event in every detector, complex (n_det, n_freq).
 
@@ -211,13 +215,16 @@ def whitened_strain(
     derivative of the cut-off is dropped, the usual Fisher convention). With the product
     rule, ``vmap_detectors=True`` computes the detectors as one ``vmap`` over their
     stacked geometry and grids (compiles faster; see `VMAP_DETECTORS_MAX_CHUNK`).
+    ``phase=False`` whitens `jaxsiren.waveform.strain_envelope` instead: the same |h|^2
+    and the same Fisher matrix over parameters of ``PHASE_FREE_FIELDS``, at half the cost.
     """
     f_up = jax.lax.stop_gradient(f_lso(ev))
+    strain_of = strain if phase else strain_envelope
     if net.grids is None or not vmap_detectors:
         rows = []
         for k, det in enumerate(net.detectors):
             f, weight = detector_grid(net, k, f_up)
-            rows.append(weight * strain(ev, det, f, earth_rotation))
+            rows.append(weight * strain_of(ev, det, f, earth_rotation))
         return jnp.stack(rows)
     first = net.detectors[0]
 
@@ -226,7 +233,7 @@ def whitened_strain(
         # Only the geometry enters `strain`; the noise enters through `grid`.
         det = Detector(first.name, lon, lat, gamma, zeta, first.noise, scale)
         f, root = _product_root(grid, net.f_low, f_up)
-        return root / scale * strain(ev, det, f, earth_rotation)
+        return root / scale * strain_of(ev, det, f, earth_rotation)
 
     grids = jax.tree.map(lambda x: x[np.asarray(net.grid_of)], net.grids)
     geometry = tuple(
@@ -241,7 +248,8 @@ def detectors_by_vmap(chunk) -> bool:
 
 
 def _snr2_one(ev, net, earth_rotation, vmap_dets=False):
-    hw = whitened_strain(ev, net, earth_rotation, vmap_dets)
+    # |h|^2 does not see the phase factor: the envelope gives the same SNR at half the cost.
+    hw = whitened_strain(ev, net, earth_rotation, vmap_dets, phase=False)
     return jnp.sum(hw.real**2 + hw.imag**2, axis=-1)
 
 

@@ -151,17 +151,44 @@ def observation_time(ev: SourceParams, f: Float[ArrayLike, "*f"], earth_rotation
     return jnp.broadcast_to(jnp.asarray(ev.tc, dtype=f.dtype), f.shape)
 
 
-def strain(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
-    """Complex strain h_I(f) [1/Hz] of one event (scalar fields) in detector `det`.
+# Fields of `SourceParams` that the strain's phase Phi_I(f) does not depend on: they
+# enter through the amplitude and the antenna patterns only (`strain_envelope`).
+PHASE_FREE_FIELDS = ("dl", "v", "psi")
 
-    With ``earth_rotation=False`` the detector is held at its orientation at t_c (the
-    paper's simplified regime). Made for ``vmap`` over events; f may be any shape.
+
+def strain_phase(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
+    r"""Phase [rad] of the strain in detector `det`:
+    $\Phi_I(f) = 2\pi f (t_c - \hat n\cdot\vec r_I(t_f)) - \pi/4 - 2\phi_c + \Phi_{PN}(f)$.
+
+    It depends on t_c, phi_c, M_c, eta, theta and phi, not on `PHASE_FREE_FIELDS`.
+    """
+    f = jnp.asarray(f)
+    t = observation_time(ev, f, earth_rotation)
+    delay = jnp.sum(source_direction(ev.theta, ev.phi) * position(det, t), axis=-1)
+    return 2.0 * jnp.pi * f * (ev.tc - delay) - jnp.pi / 4.0 - 2.0 * ev.phic + pn_phase(ev.mc, ev.eta, f)
+
+
+def strain_envelope(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
+    r"""The strain without its phase factor, $\tilde h_I(f) e^{-i\Phi_I(f)} = A f^{-7/6}
+    [(1+v^2) F_I^+ + 2 i v F_I^\times]$ [1/Hz].
+
+    $|e^{i\Phi_I}| = 1$ and $\Phi_I$ does not depend on `PHASE_FREE_FIELDS`, so |h|^2
+    (the SNR) and every product $\partial_i h^* \partial_j h$ over those parameters (their
+    Fisher matrix) are the same computed from this envelope, which costs about half the
+    strain: no PN phase, time delay or complex exponential per frequency.
     """
     f = jnp.asarray(f)
     t = observation_time(ev, f, earth_rotation)
     f_plus, f_cross = antenna_pattern(det, ev.theta, ev.phi, ev.psi, t)
-    delay = jnp.sum(source_direction(ev.theta, ev.phi) * position(det, t), axis=-1)
-    phase = 2.0 * jnp.pi * f * (ev.tc - delay) - jnp.pi / 4.0 - 2.0 * ev.phic + pn_phase(ev.mc, ev.eta, f)
-    return (
-        amplitude(ev) * f ** (-7.0 / 6.0) * polarization_factor(ev.v, f_plus, f_cross) * jnp.exp(1j * phase)
-    )
+    return amplitude(ev) * f ** (-7.0 / 6.0) * polarization_factor(ev.v, f_plus, f_cross)
+
+
+def strain(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
+    """Complex strain h_I(f) [1/Hz] of one event (scalar fields) in detector `det`:
+    `strain_envelope` times exp(i `strain_phase`).
+
+    With ``earth_rotation=False`` the detector is held at its orientation at t_c (the
+    paper's simplified regime). Made for ``vmap`` over events; f may be any shape.
+    """
+    phase = strain_phase(ev, det, f, earth_rotation)
+    return strain_envelope(ev, det, f, earth_rotation) * jnp.exp(1j * phase)

@@ -89,6 +89,36 @@ def test_gamma_dldl_is_snr_squared_over_dl_squared(net_etce):
     assert float(flog[1, 1]) == pytest.approx(float(fim[1, 1]) * (1 - ev.v**2), rel=1e-12)
 
 
+def test_phase_free_fisher_is_the_full_strain_fisher(net_etce):
+    # Over parameters the phase does not depend on, fisher_matrix differentiates the strain
+    # envelope; here the Jacobian of the full (phased) whitened strain gives the same
+    # matrix. Two events a quarter day apart (the Earth turns in between). The two sums
+    # differ by the rounding of |e^{i Phi}| = 1 (cos^2 + sin^2 of phases up to ~1e7 rad:
+    # ~1e-16), so 1e-12 in units of the diagonal is round-off with margin. (The wrt are
+    # those other tests here compile fisher_matrix for.)
+    assert fisher.needs_phase(("dl", "tc")) and not fisher.needs_phase(("psi", "ln_dl", "iota"))
+    for wrt in (("dl", "v"), ("ln_dl", "iota")):
+        assert not fisher.needs_phase(wrt)
+
+        @jax.jit
+        def phased(ev, wrt=wrt):
+            def strains(x):
+                return network_module.whitened_strain(fisher.with_parameters(ev, wrt, x), net_etce).reshape(-1)
+
+            x0 = fisher.parameter_values(ev, wrt)
+            return jax.jacfwd(strains)(x0), strains(x0)
+
+        for tc in (100.0, SIDEREAL_DAY_S / 4):
+            ev = jax.tree.map(jnp.asarray, event(tc=tc))
+            jac, hw = phased(ev)
+            expect = np.real(np.conj(jac).T @ jac)
+            got = np.asarray(fisher.fisher_matrix(ev, net_etce, wrt=wrt))
+            d = np.sqrt(np.diag(expect))
+            np.testing.assert_allclose(got / np.outer(d, d), expect / np.outer(d, d), rtol=0, atol=1e-12)
+            rho2 = float(jnp.sum(jnp.abs(hw) ** 2))
+            assert float(js.snr(ev, net_etce)) ** 2 == pytest.approx(rho2, rel=1e-13)
+
+
 @pytest.fixture(scope="module")
 def full_fisher():
     net = js.network("ET+CE")

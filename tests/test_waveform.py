@@ -134,3 +134,17 @@ def test_validate_names_parameter_and_range(field, value, message):
     with pytest.raises(ValueError, match=message) as info:
         make_event(**{field: value}).validate()
     assert "must lie in" in str(info.value)
+
+
+def test_strain_is_envelope_times_phase_factor():
+    # strain = strain_envelope * exp(i strain_phase), and the envelope ignores t_c's phase
+    # ramp, phi_c, M_c's PN phase: moving phi_c leaves it unchanged. Same operations in
+    # the same order, so equal to rounding (1e-13 of |h|).
+    ev = js.SourceParams(mc=1.3, eta=0.245, dl=800.0, theta=0.9, phi=4.0, psi=1.1, v=-0.3, tc=2e4, phic=0.2)
+    det = js.cosmic_explorer("AUS")
+    f = jnp.geomspace(3.0, 1200.0, 25)
+    h = js.strain(ev, det, f)
+    env = js.strain_envelope(ev, det, f)
+    np.testing.assert_allclose(env * jnp.exp(1j * js.strain_phase(ev, det, f)), h, rtol=1e-13)
+    moved = js.SourceParams(**{**vars(ev), "phic": 1.7})
+    np.testing.assert_allclose(js.strain_envelope(moved, det, f), env, rtol=1e-15)
