@@ -103,7 +103,8 @@ def test_phase_free_fisher_is_the_full_strain_fisher(net_etce):
         @jax.jit
         def phased(ev, wrt=wrt):
             def strains(x):
-                return network_module.whitened_strain(fisher.with_parameters(ev, wrt, x), net_etce).reshape(-1)
+                moved = fisher.with_parameters(ev, wrt, x)
+                return network_module.whitened_strain(moved, net_etce).reshape(-1)
 
             x0 = fisher.parameter_values(ev, wrt)
             return jax.jacfwd(strains)(x0), strains(x0)
