@@ -205,29 +205,35 @@ def instrument(name: str) -> Instrument:
     return INSTRUMENTS[name]
 
 
-def _log_spectrum(jet: Jet, e_kev, e_peak_kev):
-    """ln N(E) of the cut-off power law (unnormalised), E in keV."""
-    return jet.alpha_spec * jnp.log(e_kev) - (2.0 + jet.alpha_spec) * e_kev / e_peak_kev
+def _log_spectrum(jet: Jet, log_e_kev, e_peak_kev):
+    """ln N(E) of the cut-off power law (unnormalised), from ln E (E in keV)."""
+    return jet.alpha_spec * log_e_kev - (2.0 + jet.alpha_spec) * jnp.exp(log_e_kev) / e_peak_kev
 
 
 def _log_band_integral(jet, lo_kev, hi_kev, e_peak_kev, moment):
     """ln int E^moment N(E) dE over [lo, hi] (Gauss-Legendre in ln E, summed in logs so a
-    spectrum far softer than the band gives a large negative number, not log(0))."""
+    spectrum far softer than the band gives a large negative number, not log(0)).
+
+    The band (shape a) and E_peak (shape b) broadcast only in the sum: the nodes, their
+    weights and powers are computed on the band's own shape, so a grid of sources x
+    inclinations costs one multiply-add and one exponential per (pair, node)."""
     u, w = gauss_legendre(jnp.log(lo_kev), jnp.log(hi_kev), _N_ENERGY_NODES)
-    # dE = E du: one more power of E.
-    terms = jnp.log(w) + (moment + 1.0) * u + _log_spectrum(jet, jnp.exp(u), e_peak_kev[..., None])
-    return jax.scipy.special.logsumexp(terms, axis=-1)
+    # dE = E du: one more power of E. Written as (per node) - E * (per E_peak).
+    per_node = jnp.log(w) + (moment + 1.0 + jet.alpha_spec) * u
+    softness = (2.0 + jet.alpha_spec) / jnp.asarray(e_peak_kev)[..., None]
+    return jax.scipy.special.logsumexp(per_node - jnp.exp(u) * softness, axis=-1)
 
 
 def log_band_fraction(jet: Jet, inst: Instrument, z, log_e_peak_kev):
     """ln of the observed band flux per unit bolometric energy flux (photons/erg or 1)."""
     log_ep = jnp.asarray(log_e_peak_kev, dtype=float)
-    z_b, log_ep_b = jnp.broadcast_arrays(jnp.asarray(z, dtype=float), log_ep)
+    z = jnp.asarray(z, dtype=float)
     lo, hi = inst.band_kev
     moment = 0.0 if inst.flux == "photon" else 1.0
-    num = _log_band_integral(jet, lo * (1.0 + z_b), hi * (1.0 + z_b), jnp.exp(log_ep_b), moment)
-    # The bolometric integral depends on E_peak alone: on E_peak's own shape, then broadcast
-    # (a joint-rate block has 513 inclinations against 2,048 x 513 (source, inclination)).
+    # The band's nodes on z's shape, E_peak on its own: broadcast inside the sum (a
+    # joint-rate block is 2,048 sources x 513 inclinations, with 48 nodes each).
+    num = _log_band_integral(jet, lo * (1.0 + z), hi * (1.0 + z), jnp.exp(log_ep), moment)
+    # The bolometric integral depends on E_peak alone: on E_peak's own shape.
     ep = jnp.exp(log_ep)
     den = _log_band_integral(jet, *(jnp.full_like(ep, b) for b in BOLOMETRIC_KEV), ep, 1.0)
     # Rest-frame keV -> erg in the bolometric energy; photon counts carry 1/KEV_ERG.
