@@ -181,33 +181,53 @@ class DistanceModel(eqx.Module):
     """A fast flat-cosmology d_L(z_n) at fixed redshifts: Gauss-Legendre between sorted z.
 
     ``model(cosmo)`` gives d_L at `z` [Mpc]. The comoving integral is accumulated over the
-    intervals between consecutive sorted redshifts with 8 nodes each (N * 8 evaluations
-    of E(z) instead of N * 32); exact to ~1e-12 relative (tests/test_inference.py). Its
-    arrays are pytree leaves, so a jitted sampler is reused for any catalog of one size.
+    intervals between consecutive sorted redshifts, each cut into pieces of at most
+    `DISTANCE_MAX_STEP` in z, with `DISTANCE_NODES` nodes per piece: ~3.3 evaluations of
+    E(z) per event for a 1,000-event catalog instead of 32 (a NUTS run takes half the
+    time of 8 nodes per interval). Against scipy quad within 1e-12 relative for
+    Omega_m from 0.2 to 0.99 and w0-wa cosmologies (tests/test_inference.py). Its arrays
+    are pytree leaves, so a jitted sampler is reused for any catalog of one size.
     """
 
     z: jax.Array
     nodes: jax.Array
     weights: jax.Array
-    inverse: jax.Array
+    ends: jax.Array
+    """Per event, the index of the last piece below its redshift (into the running sum)."""
 
     def __call__(self, cosmo: Cosmology) -> jax.Array:
         chi = jnp.cumsum(jnp.sum(self.weights / cosmo.efunc(self.nodes), axis=-1))
-        return (1.0 + self.z) * (C_KM_S / cosmo.H0) * chi[self.inverse]
+        return (1.0 + self.z) * (C_KM_S / cosmo.H0) * chi[self.ends]
+
+
+# 3-node Gauss-Legendre on pieces of at most 0.05 in z: the error per piece is
+# h^7 (3!)^4 / (7 (6!)^3) f^(6) ~ 5e-7 h^7 f^(6) for f = 1/E(z); measured against scipy
+# quad <= 8e-13 relative over z in (0, 20] (Omega_m = 0.99 the worst), while 4 nodes on
+# 0.2 reach 1e-14 with 20% more evaluations for 1,000 events.
+DISTANCE_NODES = 3
+DISTANCE_MAX_STEP = 0.05
 
 
 def distance_model(z) -> DistanceModel:
-    """The `DistanceModel` of the redshifts `z`."""
+    """The `DistanceModel` of the redshifts `z` (> 0)."""
     z = np.asarray(z, dtype=float)
     order = np.argsort(z)
-    edges = np.concatenate([[0.0], z[order]])
-    x, w = np.polynomial.legendre.leggauss(8)
-    a, b = edges[:-1, None], edges[1:, None]
+    lo = np.concatenate([[0.0], z[order][:-1]])
+    gap = z[order] - lo
+    pieces = np.maximum(1, np.ceil(gap / DISTANCE_MAX_STEP - 1e-9)).astype(int)
+    # Piece j of interval i spans lo_i + gap_i * [j, j + 1] / pieces_i.
+    first = np.repeat(np.cumsum(pieces) - pieces, pieces)
+    j = np.arange(pieces.sum()) - first
+    per = np.repeat(gap / pieces, pieces)
+    a = np.repeat(lo, pieces) + per * j
+    x, w = np.polynomial.legendre.leggauss(DISTANCE_NODES)
+    ends = np.empty(len(z), dtype=int)
+    ends[order] = np.cumsum(pieces) - 1
     return DistanceModel(
         z=jnp.asarray(z),
-        nodes=jnp.asarray(a + (b - a) * (x + 1) / 2),
-        weights=jnp.asarray((b - a) / 2 * w),
-        inverse=jnp.asarray(np.argsort(order)),
+        nodes=jnp.asarray(a[:, None] + per[:, None] * (x + 1) / 2),
+        weights=jnp.asarray(per[:, None] / 2 * w),
+        ends=jnp.asarray(ends),
     )
 
 

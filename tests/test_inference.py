@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy import integrate
 
 import jaxsiren as js
 
@@ -55,10 +56,20 @@ def test_w0wa_fisher_and_subsets():
 
 
 def test_fast_distance_model():
-    z = np.random.default_rng(2).uniform(0.001, 8.0, 500)
+    # Against scipy quad (relative 1e-13) over z in (0, 20], with wide gaps at the top
+    # (split into pieces) and ties: the scheme's measured error is <= 8e-13 (inference.py).
+    z = np.concatenate([np.random.default_rng(2).uniform(0.001, 8.0, 500), [1e-4, 15.0, 20.0, 3.0, 3.0]])
     model = inference.distance_model(z)
-    for c in (TRUE, js.FlatLambdaCDM(72.0, 0.2), js.FlatW0WaCDM(67.0, 0.3, -0.8, 0.4)):
-        np.testing.assert_allclose(model(c), js.luminosity_distance(c, z), rtol=1e-11)
+    for h0, om, w0, wa in ((67.8, 0.308, -1.0, 0.0), (72.0, 0.99, -1.0, 0.0), (67.0, 0.3, -0.8, 0.4)):
+        c = js.FlatW0WaCDM(h0, om, w0, wa)
+
+        def efunc(t, om=om, w0=w0, wa=wa):  # CPL dark energy, written here independently
+            dark = (1 + t) ** (3 * (1 + w0 + wa)) * np.exp(-3 * wa * t / (1 + t))
+            return np.sqrt(om * (1 + t) ** 3 + (1 - om) * dark)
+
+        ref = [integrate.quad(lambda t: 1 / efunc(t), 0, zz, epsabs=0, epsrel=1e-13)[0] for zz in z]
+        expect = (1 + z) * js.constants.C_KM_S / h0 * np.array(ref)
+        np.testing.assert_allclose(model(c), expect, rtol=2e-12)
 
 
 @pytest.fixture(scope="module")
