@@ -50,7 +50,7 @@ from jaxsiren.priors import (
     total_error,
 )
 from jaxsiren.psd import NoiseCurve, load_noise_curve, noise_curve
-from jaxsiren.rates import JointRates, joint_rates
+from jaxsiren.rates import GWSelection, JointRates, gw_selection, joint_rates
 from jaxsiren.stream import StreamedCatalog, open_stream, stream_catalog
 from jaxsiren.waveform import (
     PARAMETER_NAMES,
@@ -67,9 +67,11 @@ from jaxsiren.waveform import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "GWSelection",
     "JointRates",
     "TabulatedPrior",
     "counterpart",
+    "gw_selection",
     "joint_rates",
     "MarginalFisher",
     "marginal_fisher",

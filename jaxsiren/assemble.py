@@ -18,7 +18,7 @@ from jaxsiren.network import Network, network
 from jaxsiren.population import SFR_MODELS, FiducialSFR, Population
 from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior
 from jaxsiren.psd import load_noise_curve, noise_curve
-from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, JointRates, joint_rates
+from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, GWSelection, JointRates, gw_selection, joint_rates
 
 
 def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
@@ -59,14 +59,37 @@ def counterpart_of(cfg: Configuration) -> tuple[Jet, Instrument] | None:
     return jet(cfg.jet), instrument(cfg.instrument)
 
 
-def joint_rates_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES, **grid) -> JointRates:
+def _rates_key(cfg: Configuration):
+    return jax.random.fold_in(jax.random.key(cfg.seed), 7)
+
+
+def gw_selection_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES, **grid) -> GWSelection:
+    """The sources and SNRs behind `joint_rates_of` (`jaxsiren.rates.gw_selection`): one per
+    network, cosmology, population and seed, shared by every jet and instrument."""
+    return gw_selection(
+        _rates_key(cfg),
+        network=network_of(cfg, **grid),
+        cosmo=cosmology_of(cfg),
+        population=population_of(cfg),
+        n_sources=n_sources,
+    )
+
+
+def joint_rates_of(
+    cfg: Configuration,
+    n_sources: int = IMPLIED_PRIOR_SOURCES,
+    *,
+    selection: GWSelection | None = None,
+    **grid,
+) -> JointRates:
     """Joint GW + GRB rates of a configuration with `jet` and `instrument` (seeded by
-    ``cfg.seed``); its ``.prior`` is the configuration's prior "implied"."""
+    ``cfg.seed``); its ``.prior`` is the configuration's prior "implied". `selection`:
+    `gw_selection_of` a configuration differing only in jet and instrument (checked)."""
     pair = counterpart_of(cfg)
     if pair is None:
         raise ValueError(f"configuration {cfg.name!r} has no jet and instrument")
     return joint_rates(
-        jax.random.fold_in(jax.random.key(cfg.seed), 7),
+        _rates_key(cfg),
         network=network_of(cfg, **grid),
         snr_threshold=cfg.threshold,
         jet=pair[0],
@@ -76,6 +99,7 @@ def joint_rates_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES, *
         local_rate=cfg.local_rate,
         n_sources=n_sources,
         jet_name=cfg.jet,
+        selection=selection,
     )
 
 

@@ -43,6 +43,7 @@ from jaxsiren.population import (
     table_from_density,
 )
 from jaxsiren.priors import FlatPrior, TabulatedPrior, distance_error, lensing_error, total_error
+from jaxsiren.waveform import SourceParams
 
 DEFAULT_LOCAL_RATE = 300.0
 """Local BNS merger rate [Gpc^-3 yr^-1]: the fiducial of Nitz & Dal Canton 2021
@@ -175,6 +176,76 @@ def _block_sums(quad, z, dl, r, key, iota, w, jet: Jet, inst: Instrument, thresh
     return jnp.sum(w * p_gw, -1), jnp.sum(w * p_grb, -1), jnp.sum(q, -1), both, choice
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class GWSelection:
+    """The sources behind a joint-rate estimate and their SNR quadratic forms: what every
+    jet and instrument of one network, population, cosmology and key share (`gw_selection`).
+
+    Two SNR passes over every source are the dearest part of `joint_rates`; computing them
+    once per network instead of once per (jet, instrument) is what this is for.
+    """
+
+    key_data: np.ndarray
+    """`jax.random.key_data` of the key it was drawn with (checked by `joint_rates`)."""
+    network: Network
+    cosmo: Cosmology
+    population: Population
+    params: SourceParams
+    """The sources (numpy fields; v is not used: the inclination is integrated)."""
+    z: np.ndarray
+    weight: np.ndarray
+    """Importance weight p(z)/q(z) of each source (`Z_TILT`)."""
+    quad: tuple[np.ndarray, np.ndarray]
+    """`snr_quadratic` (A, B) of each source on `network`."""
+
+    @property
+    def n_sources(self) -> int:
+        return int(self.z.shape[0])
+
+
+def gw_selection(key, *, network: Network, cosmo: Cosmology, population: Population, n_sources: int):
+    """The `GWSelection` `joint_rates` with the same arguments would draw and evaluate."""
+    require_x64("jaxsiren.gw_selection")
+    if not n_sources >= 100:
+        raise ValueError(f"n_sources must be >= 100, got {n_sources}")
+    key_src, _ = jax.random.split(key)
+    proposal, tilt_norm = _tilted_table(redshift_table(cosmo, population))
+    src = draw_sources(key_src, jnp.arange(n_sources), proposal, population, FlatPrior(), cosmo)
+    params = jax.tree.map(np.asarray, src.params)
+    z = np.asarray(src.z)
+    return GWSelection(
+        key_data=np.asarray(jax.random.key_data(key)),
+        network=network,
+        cosmo=cosmo,
+        population=population,
+        params=params,
+        z=z,
+        weight=tilt_norm * (z + Z_TILT),  # p(z)/q(z), exact: q = p/(z + Z_TILT)/norm
+        quad=snr_quadratic(params, network),
+    )
+
+
+def _check_selection(sel: GWSelection, key, network, cosmo, population, n_sources):
+    """Raise ValueError unless `sel` is what `gw_selection` gives for these arguments."""
+    same = (
+        np.array_equal(sel.key_data, np.asarray(jax.random.key_data(key)))
+        and sel.n_sources == n_sources
+        and all(_same_tree(a, b) for a, b in ((sel.network, network), (sel.cosmo, cosmo),
+                                               (sel.population, population)))
+    )  # fmt: skip
+    if not same:
+        raise ValueError(
+            "selection was made for another key, network, cosmology, population or n_sources; "
+            "make it with gw_selection(...) and the same arguments"
+        )
+
+
+def _same_tree(a, b) -> bool:
+    la, ta = jax.tree.flatten(a)
+    lb, tb = jax.tree.flatten(b)
+    return ta == tb and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb, strict=True))
+
+
 def joint_rates(
     key,
     *,
@@ -188,8 +259,14 @@ def joint_rates(
     n_sources: int = 20_000,
     flux_tau=DEFAULT_FLUX_TAU,
     jet_name: str = "",
+    selection: GWSelection | None = None,
 ) -> JointRates:
-    """Joint GW + GRB rates, distributions, implied prior and sigma(H0) per event (module docstring)."""
+    """Joint GW + GRB rates, distributions, implied prior and sigma(H0) per event (module docstring).
+
+    `selection`: the sources and SNRs from ``gw_selection`` with the same key, network,
+    cosmology, population and n_sources (checked), to share them between jets and
+    instruments; the result is the same as without it.
+    """
     require_x64("jaxsiren.joint_rates")
     if not n_sources >= 100:
         raise ValueError(f"n_sources must be >= 100, got {n_sources}")
@@ -197,14 +274,14 @@ def joint_rates(
         raise ValueError(f"local_rate must be > 0 [Gpc^-3 yr^-1], got {local_rate}")
     if not snr_threshold > 0:
         raise ValueError(f"snr_threshold must be > 0, got {snr_threshold}")
-    key_src, key_iota = jax.random.split(key)
-    proposal, tilt_norm = _tilted_table(redshift_table(cosmo, population))
-    src = draw_sources(key_src, jnp.arange(n_sources), proposal, population, FlatPrior(), cosmo)
-    params = jax.tree.map(np.asarray, src.params)
-    z = np.asarray(src.z)
-    # Importance weights p(z)/q(z) of the tilted draw (exact: q = p/(z + Z_TILT)/norm).
-    r = tilt_norm * (z + Z_TILT)
-    quad = snr_quadratic(params, network)
+    if selection is None:
+        selection = gw_selection(
+            key, network=network, cosmo=cosmo, population=population, n_sources=n_sources
+        )
+    else:
+        _check_selection(selection, key, network, cosmo, population, n_sources)
+    _, key_iota = jax.random.split(key)
+    params, z, r, quad = selection.params, selection.z, selection.weight, selection.quad
     iota = jnp.linspace(0.0, jnp.pi / 2, N_IOTA)
     trap = np.full(N_IOTA, float(iota[1] - iota[0]))
     trap[[0, -1]] *= 0.5
@@ -264,4 +341,13 @@ def joint_rates(
     )
 
 
-__all__ = ["DEFAULT_LOCAL_RATE", "JointRates", "bns_rate_per_yr", "joint_rates", "snr_at", "snr_quadratic"]
+__all__ = [
+    "DEFAULT_LOCAL_RATE",
+    "GWSelection",
+    "JointRates",
+    "bns_rate_per_yr",
+    "gw_selection",
+    "joint_rates",
+    "snr_at",
+    "snr_quadratic",
+]

@@ -305,13 +305,20 @@ def _counterparts(r: Run) -> dict:
             f"marginalised_{k}", lambda k=k: pipeline.marginalised_comparison(cats[k], r.cfg_of(k))
         )
     joint = []  # (configuration, JointRates) of each rate case
+    selections = {}  # network -> its sources and SNRs, shared by its jets and instruments
+
+    def rates_of(cfg, net_name):
+        if net_name not in selections:
+            selections[net_name] = assemble.gw_selection_of(cfg, st.rate_sources)
+        return assemble.joint_rates_of(cfg, st.rate_sources, selection=selections[net_name])
+
     for i, (net_name, jet_name, inst) in enumerate(st.rate_cases):
         r.report("counterparts", i, len(st.rate_cases))
         cfg = preset("B" if net_name == "ET+CE" else "D").replace(
             jet=jet_name, instrument=inst, prior="implied", seed=r.seed
         )
         rates = r.store(f"rates_{net_name}_{jet_name}_{inst}",
-                        lambda cfg=cfg: assemble.joint_rates_of(cfg, st.rate_sources))  # fmt: skip
+                        lambda cfg=cfg, net_name=net_name: rates_of(cfg, net_name))  # fmt: skip
         joint.append((cfg, rates))
         counterparts["rates"].append(rates.to_dict())
     for name in JET_CATALOGS:

@@ -148,6 +148,23 @@ def joint(cosmo, net_etce):
     )  # fmt: skip
 
 
+def test_a_shared_gw_selection_gives_the_same_rates(joint, net_etce, cosmo):
+    # The sources and SNRs of one network, shared between instruments, give what a
+    # separate call gives (the same arrays: equal exactly); a selection made with another
+    # key or network is refused, not silently reused.
+    args = dict(network=net_etce, cosmo=cosmo, population=js.Population(), n_sources=1024)
+    sel = rates.gw_selection(jax.random.key(3), **args)
+    jet = counterpart.jet("power-law-salafia2023")
+    case = dict(snr_threshold=12.0, jet=jet, instrument=GBM, selection=sel)
+    shared = rates.joint_rates(jax.random.key(3), **case, **args)
+    assert shared.to_dict() == joint.to_dict()
+    np.testing.assert_array_equal(shared.prior.cdf, joint.prior.cdf)
+    with pytest.raises(ValueError, match="selection was made for another"):
+        rates.joint_rates(jax.random.key(4), **case, **args)
+    with pytest.raises(ValueError, match="selection was made for another"):
+        rates.joint_rates(jax.random.key(3), **case, **{**args, "network": js.network("ET")})
+
+
 def test_joint_rates_are_consistent(joint):
     d = joint.to_dict()
     assert 0 < d["joint_rate_per_yr"] <= min(d["gw_rate_per_yr"], d["grb_rate_per_yr"]) * (1 + 1e-12)
