@@ -16,7 +16,7 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 import numpy as np
 from _common import emit
 
-from jaxsiren import config, pipeline
+from jaxsiren.study import config, pipeline
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true", help="100 events per catalog")

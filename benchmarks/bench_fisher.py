@@ -22,7 +22,7 @@ from _events import bns_batch
 
 import jaxsiren as js
 
-fisher = importlib.import_module("jaxsiren.fisher")
+fisher = importlib.import_module("jaxsiren.gw.fisher")
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true")

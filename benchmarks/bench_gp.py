@@ -1,5 +1,5 @@
 """GP H(z) reconstruction: training (4 starts) and prediction of d_L, d_L' and H on a
-200-point grid, dense and binned (`jaxsiren.gp`, module docstring), for catalog A's 1,000
+200-point grid, dense and binned (`jaxsiren.analysis.gp`, module docstring), for catalog A's 1,000
 events and for 10^4 and 10^5 synthetic events with catalog A's error model.
 
 At 1,000 events both methods run and the binned one is compared with the dense one
@@ -25,9 +25,9 @@ import numpy as np
 from _common import emit, peak_rss_mb
 
 import jaxsiren as js
-from jaxsiren import config, pipeline
+from jaxsiren.study import config, pipeline
 
-gp = importlib.import_module("jaxsiren.gp")
+gp = importlib.import_module("jaxsiren.analysis.gp")
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true", help="1,000 events only")

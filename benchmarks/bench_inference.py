@@ -18,9 +18,9 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 import numpy as np
 from _common import emit
 
-from jaxsiren import config, pipeline
+from jaxsiren.study import config, pipeline
 
-inference = importlib.import_module("jaxsiren.inference")
+inference = importlib.import_module("jaxsiren.analysis.inference")
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true", help="200 events, 500 samples")

@@ -22,7 +22,7 @@ from _common import emit, peak_rss_mb
 from _events import bns_batch
 
 import jaxsiren as js
-from jaxsiren.fisher import ALL_PARAMETERS
+from jaxsiren.gw.fisher import ALL_PARAMETERS
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--events", type=int, default=1_000_000)

@@ -16,7 +16,8 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from _common import emit
 
 import jaxsiren as js
-from jaxsiren import counterpart, pipeline
+from jaxsiren.sirens import counterpart
+from jaxsiren.study import pipeline
 
 cosmo, pop, net = js.FlatLambdaCDM(H0=67.8, Om=0.308), js.Population(), js.network("ET+CE")
 jet, gbm = counterpart.jet("power-law-salafia2023"), counterpart.instrument("Fermi-GBM")

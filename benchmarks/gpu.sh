@@ -21,8 +21,8 @@ sys.path.insert(0, "benchmarks")
 from _common import emit
 from _events import bns_batch
 import jaxsiren as js
-from jaxsiren.config import preset
-from jaxsiren.design import Design, forecast, population_sample
+from jaxsiren.study.config import preset
+from jaxsiren.study.design import Design, forecast, population_sample
 
 dev = jax.devices()[0]
 print(f"device: {dev.device_kind} ({dev.platform}, {len(jax.devices())} device(s)); jax {jax.__version__}; "

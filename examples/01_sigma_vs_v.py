@@ -10,7 +10,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from jaxsiren import pipeline, plotting
+from jaxsiren.study import pipeline, plotting
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true", help="64 sky angles instead of 1024")

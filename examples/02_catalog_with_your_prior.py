@@ -13,7 +13,8 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np
 
-from jaxsiren import catalog, config, pipeline, plotting
+from jaxsiren.sirens import catalog
+from jaxsiren.study import config, pipeline, plotting
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true", help="100 events instead of 1,000")

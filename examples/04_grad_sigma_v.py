@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxsiren as js
-from jaxsiren import config, pipeline, plotting
+from jaxsiren.study import config, pipeline, plotting
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--small", action="store_true")

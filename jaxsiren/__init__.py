@@ -3,12 +3,20 @@
 The library never switches on float64 itself; entry points that need it (SNR, Fisher
 inversions, catalogs) raise with the one line to add:
 ``jax.config.update("jax_enable_x64", True)``.
+
+Layout, in the order data flows (each imports only from those before it; the
+import-linter contracts in pyproject.toml hold this): `constants`; `cosmology` and
+`gw` (noise, detectors, waveform, network, Fisher); `sirens` (priors, counterparts,
+populations, catalogs, streams); `analysis` (inference, GP, joint rates); `study`
+(configurations, design, the paper's pipeline and report); `cli` (the command).
+Private helpers: `_checks`, `_chunks` (batching and sharding), `_compile`, `_io`,
+`_quadrature`.
 """
 
-from jaxsiren import assemble, constants, counterpart
-from jaxsiren import network as network_module
-from jaxsiren.catalog import Catalog, read_catalog, simulate_catalog, write_catalog
-from jaxsiren.config import Configuration, load_configuration, preset
+from jaxsiren import constants
+from jaxsiren.analysis.gp import fit_gp, hubble_from_distances, reconstruct
+from jaxsiren.analysis.inference import cosmology_fisher, fisher_sigmas, sample_posterior
+from jaxsiren.analysis.rates import GWSelection, JointRates, gw_selection, joint_rates
 from jaxsiren.cosmology import (
     Cosmology,
     FlatLambdaCDM,
@@ -22,8 +30,8 @@ from jaxsiren.cosmology import (
     luminosity_distance,
     redshift_at_time,
 )
-from jaxsiren.design import Design, Forecast, PopulationSample, forecast, population_sample
-from jaxsiren.detectors import (
+from jaxsiren.gw import network as network_module
+from jaxsiren.gw.detectors import (
     Detector,
     antenna_pattern,
     cosmic_explorer,
@@ -31,12 +39,24 @@ from jaxsiren.detectors import (
     et_triangle,
     position,
 )
-from jaxsiren.fisher import Inverse, MarginalFisher, fisher_matrix, invert_fisher, marginal_fisher
-from jaxsiren.gp import fit_gp, hubble_from_distances, reconstruct
-from jaxsiren.inference import cosmology_fisher, fisher_sigmas, sample_posterior
-from jaxsiren.network import Network, network, snr, whitened_strain
-from jaxsiren.population import FiducialSFR, HopkinsSFR, KistlerSFR, Population
-from jaxsiren.priors import (
+from jaxsiren.gw.fisher import Inverse, MarginalFisher, fisher_matrix, invert_fisher, marginal_fisher
+from jaxsiren.gw.network import Network, network, snr, whitened_strain
+from jaxsiren.gw.psd import NoiseCurve, load_noise_curve, noise_curve
+from jaxsiren.gw.waveform import (
+    PARAMETER_NAMES,
+    SOURCE_FIELDS,
+    SourceParams,
+    f_lso,
+    pn_phase,
+    strain,
+    strain_envelope,
+    strain_phase,
+    time_to_merger,
+)
+from jaxsiren.sirens import counterpart
+from jaxsiren.sirens.catalog import Catalog, read_catalog, simulate_catalog, write_catalog
+from jaxsiren.sirens.population import FiducialSFR, HopkinsSFR, KistlerSFR, Population
+from jaxsiren.sirens.priors import (
     DistanceError,
     FaceOnPrior,
     FlatPrior,
@@ -49,20 +69,10 @@ from jaxsiren.priors import (
     sigma_dl_0,
     total_error,
 )
-from jaxsiren.psd import NoiseCurve, load_noise_curve, noise_curve
-from jaxsiren.rates import GWSelection, JointRates, gw_selection, joint_rates
-from jaxsiren.stream import StreamedCatalog, open_stream, stream_catalog
-from jaxsiren.waveform import (
-    PARAMETER_NAMES,
-    SOURCE_FIELDS,
-    SourceParams,
-    f_lso,
-    pn_phase,
-    strain,
-    strain_envelope,
-    strain_phase,
-    time_to_merger,
-)
+from jaxsiren.sirens.stream import StreamedCatalog, open_stream, stream_catalog
+from jaxsiren.study import assemble
+from jaxsiren.study.config import Configuration, load_configuration, preset
+from jaxsiren.study.design import Design, Forecast, PopulationSample, forecast, population_sample
 
 __version__ = "0.1.0"
 

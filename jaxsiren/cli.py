@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 STREAM_ABOVE = 100_000
-"""Catalogs larger than this are streamed to a folder (`jaxsiren.stream`) by default."""
+"""Catalogs larger than this are streamed to a folder (`jaxsiren.sirens.stream`) by default."""
 
 
 def _progress_bars(quiet: bool):
@@ -50,7 +50,7 @@ def _progress_bars(quiet: bool):
 
 
 def _configuration(target: str):
-    from jaxsiren.config import PRESETS, load_configuration, preset
+    from jaxsiren.study.config import PRESETS, load_configuration, preset
 
     if target in PRESETS:
         return preset(target)
@@ -63,8 +63,8 @@ def _configuration(target: str):
 
 
 def _catalog_and_config(path: str):
-    from jaxsiren.catalog import read_catalog
-    from jaxsiren.config import Configuration
+    from jaxsiren.sirens.catalog import read_catalog
+    from jaxsiren.study.config import Configuration
 
     cat = read_catalog(path)
     cfg = cat.metadata.get("configuration")
@@ -74,7 +74,7 @@ def _catalog_and_config(path: str):
 
 
 def cmd_reproduce(args, say):
-    from jaxsiren.report import reproduce
+    from jaxsiren.study.report import reproduce
 
     out = Path(args.out)
     progress, bars = _progress_bars(args.quiet)
@@ -95,8 +95,8 @@ def cmd_reproduce(args, say):
 def cmd_simulate(args, say):
     from tqdm import tqdm
 
-    from jaxsiren import pipeline
-    from jaxsiren.catalog import write_catalog
+    from jaxsiren.sirens.catalog import write_catalog
+    from jaxsiren.study import pipeline
 
     cfg = _configuration(args.target)
     if args.events is not None:
@@ -147,7 +147,7 @@ def cmd_simulate(args, say):
 
 
 def cmd_fit(args, say):
-    from jaxsiren import pipeline
+    from jaxsiren.study import pipeline
 
     cat, cfg = _catalog_and_config(args.catalog)
     res = pipeline.lcdm_analysis(cat, cfg)
@@ -181,7 +181,7 @@ def cmd_fit(args, say):
 
 
 def cmd_gp(args, say):
-    from jaxsiren import pipeline, plotting
+    from jaxsiren.study import pipeline, plotting
 
     cat, cfg = _catalog_and_config(args.catalog)
     res = pipeline.gp_analysis(cat, cfg)
@@ -198,7 +198,7 @@ def cmd_gp(args, say):
 def cmd_plot(args, say):
     import numpy as np
 
-    from jaxsiren import pipeline, plotting
+    from jaxsiren.study import pipeline, plotting
 
     cat, cfg = _catalog_and_config(args.catalog)
     out = Path(args.out)
@@ -224,9 +224,9 @@ def cmd_design(args, say):
     import jax
     import numpy as np
 
-    from jaxsiren import design as dz
-    from jaxsiren import optimise, plotting
     from jaxsiren._io import atomic_write
+    from jaxsiren.study import design as dz
+    from jaxsiren.study import optimise, plotting
 
     out = Path(args.out)
     if args.preset:
@@ -304,8 +304,8 @@ def cmd_design(args, say):
 def _design_studies(args, say, out: Path):
     import math
 
-    from jaxsiren import design_studies, plotting
     from jaxsiren._io import atomic_write
+    from jaxsiren.study import design_studies, plotting
 
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"output directory {out} is a file")
@@ -412,8 +412,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_rates(args, say):
-    from jaxsiren.assemble import joint_rates_of
-    from jaxsiren.config import Configuration
+    from jaxsiren.study.assemble import joint_rates_of
+    from jaxsiren.study.config import Configuration
 
     cfg = Configuration(
         "rates", network=args.network, snr_threshold=args.snr_threshold, jet=args.jet,

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import jaxsiren as js
-from jaxsiren import assemble, config, detectors, psd
+from jaxsiren.gw import detectors, psd
+from jaxsiren.study import assemble, config
 
 network_module = js.network_module
 

@@ -7,8 +7,8 @@ from scipy import stats
 
 import jaxsiren as js
 
-catalog = importlib.import_module("jaxsiren.catalog")
-population = importlib.import_module("jaxsiren.population")
+catalog = importlib.import_module("jaxsiren.sirens.catalog")
+population = importlib.import_module("jaxsiren.sirens.population")
 
 
 def simulate(net, seed=3, n=200, batch_size=512, prior=None):
@@ -177,7 +177,7 @@ def test_stream_refuses_other_settings(tmp_path, net_et):
 
 
 def test_batches_grow_with_the_detection_fraction():
-    from jaxsiren.catalog import DRAW_BLOCK, next_batch
+    from jaxsiren.sirens.catalog import DRAW_BLOCK, next_batch
 
     assert next_batch(100, 0, 0, 4096) == 256  # before any draw: as if all were detected
     assert next_batch(1000, 0, 0, 4096) == DRAW_BLOCK  # 1,250 needed: one whole block

@@ -130,7 +130,7 @@ def test_every_help_prints(capsys):
 
 
 def test_reproduce_stages_come_after_what_they_need():
-    from jaxsiren import report
+    from jaxsiren.study import report
 
     names = [s.name for s in report.STAGES]
     assert len(set(names)) == len(names)

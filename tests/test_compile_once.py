@@ -113,8 +113,8 @@ def test_cpu_compiler_options_change_no_number(pool, net_et_small):
     import importlib
 
     compile_module = importlib.import_module("jaxsiren._compile")
-    network_module = importlib.import_module("jaxsiren.network")
-    fisher_module = importlib.import_module("jaxsiren.fisher")
+    network_module = importlib.import_module("jaxsiren.gw.network")
+    fisher_module = importlib.import_module("jaxsiren.gw.fisher")
     if jax.default_backend() == "cpu":
         assert compile_module.compiler_options() == compile_module.CPU_COMPILER_OPTIONS
     ev = take(pool, 0, 16)
@@ -130,7 +130,7 @@ def test_cpu_compiler_options_change_no_number(pool, net_et_small):
 
 def test_small_batches_agree_with_full_chunks(pool, net_et_small):
     # Batches under 256 events run other programs than full chunks (detectors as one vmap,
-    # compiled without LLVM's optimisation passes, jaxsiren.network and jaxsiren._compile):
+    # compiled without LLVM's optimisation passes, jaxsiren.gw.network and jaxsiren._compile):
     # the same arithmetic in another order, so the same numbers to rounding. 1e-12
     # relative leaves 10^3-10^4 ulps for sums over ~10^2 nodes and detectors.
     small = take(pool, 0, 16)

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from jaxsiren import config
+from jaxsiren.study import config
 
 
 def test_presets_match_the_paper():
@@ -97,7 +97,7 @@ def test_the_counterpart_example_loads():
 def test_implied_prior_sources_default_and_range():
     import importlib
 
-    rates = importlib.import_module("jaxsiren.rates")
+    rates = importlib.import_module("jaxsiren.analysis.rates")
     assert config.Configuration("x").implied_prior_sources == rates.IMPLIED_PRIOR_SOURCES
     with pytest.raises(ValueError, match="implied_prior_sources"):
         config.Configuration("x", implied_prior_sources=10)

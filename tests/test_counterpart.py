@@ -10,7 +10,9 @@ import pytest
 from scipy import integrate
 
 import jaxsiren as js
-from jaxsiren import config, counterpart, rates
+from jaxsiren.analysis import rates
+from jaxsiren.sirens import counterpart
+from jaxsiren.study import config
 
 GBM = counterpart.instrument("Fermi-GBM")
 XGIS = counterpart.instrument("THESEUS-XGIS")
@@ -132,8 +134,8 @@ def test_snr_is_a_quadratic_in_v(net_etce):
 def test_bns_rate_against_scipy(cosmo):
     """The all-sky rate's trapezoid (4001 points) against scipy.quad of the same integrand."""
     pop = js.Population(z_max=3.0)
-    norm = float(js.population.merger_rate(cosmo, pop, 0.0))
-    density = jax.jit(lambda z: js.population.redshift_density(cosmo, pop, z))
+    norm = float(js.sirens.population.merger_rate(cosmo, pop, 0.0))
+    density = jax.jit(lambda z: js.sirens.population.redshift_density(cosmo, pop, z))
     f = lambda z: float(density(z)) / norm  # noqa: E731
     expect = 300.0 * 1e-9 * integrate.quad(f, 0.0, 3.0, limit=200)[0]
     # Trapezoid error ~ h^2 f''/12 ~ 1e-7 relative at h = 7.5e-4.
@@ -255,7 +257,7 @@ def test_rates_cli_json(capsys, joint):
 
 
 def test_joint_rates_are_shared_only_between_equal_inputs():
-    from jaxsiren.assemble import same_joint_rates
+    from jaxsiren.study.assemble import same_joint_rates
 
     case = config.preset("B").replace(jet="power-law-salafia2023", instrument="Fermi-GBM", prior="implied")
     catalog = config.preset("B-jet-gbm")  # B's network, population and cosmology; another analysis

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import jaxsiren as js
-from jaxsiren import design as dz
-from jaxsiren import pipeline
+from jaxsiren.study import design as dz
+from jaxsiren.study import pipeline
 
 # A coarse frequency grid keeps compiles short; both sides of every comparison use it.
 GRID = {"n_freq": 41}
@@ -131,7 +131,7 @@ def test_counterpart_design_gradients_reach_the_jet(cosmo):
     detection probability too; d sigma(H0)/d(jet core angle, core luminosity) agrees with
     central differences (same step and tolerance argument as above), and the GW-only and
     GRB factors multiply (the detected fraction is the mean of their product)."""
-    from jaxsiren import counterpart
+    from jaxsiren.sirens import counterpart
 
     cfg = js.preset("C").replace(n_events=500)
     jet = counterpart.Jet("gaussian", 0.3, 3e51)  # wide and bright: many of 128 sources count

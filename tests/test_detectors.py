@@ -6,7 +6,7 @@ import pytest
 
 import jaxsiren as js
 from jaxsiren.constants import R_EARTH_S, SIDEREAL_DAY_S
-from jaxsiren.detectors import arm_vectors, polarization_axes, source_direction
+from jaxsiren.gw.detectors import arm_vectors, polarization_axes, source_direction
 
 ET = js.et_triangle()
 CE = js.cosmic_explorer("USA")

@@ -9,8 +9,8 @@ import pytest
 import jaxsiren as js
 from jaxsiren.constants import SIDEREAL_DAY_S
 
-fisher = importlib.import_module("jaxsiren.fisher")
-network_module = importlib.import_module("jaxsiren.network")
+fisher = importlib.import_module("jaxsiren.gw.fisher")
+network_module = importlib.import_module("jaxsiren.gw.network")
 
 
 def event(**kw):

@@ -7,7 +7,7 @@ import pytest
 
 import jaxsiren as js
 
-gp = importlib.import_module("jaxsiren.gp")
+gp = importlib.import_module("jaxsiren.analysis.gp")
 
 
 def smooth(x):

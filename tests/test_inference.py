@@ -8,7 +8,7 @@ from scipy import integrate
 
 import jaxsiren as js
 
-inference = importlib.import_module("jaxsiren.inference")
+inference = importlib.import_module("jaxsiren.analysis.inference")
 
 TRUE = js.FlatLambdaCDM(H0=67.8, Om=0.308)
 
@@ -112,7 +112,7 @@ def test_chains_export_opens_in_arviz(posteriors, tmp_path):
 
 
 def test_kde_credible_regions_hold_their_mass():
-    from jaxsiren import plotting
+    from jaxsiren.study import plotting
 
     # Correlated Gaussian samples. The KDE is the Gaussian convolved with its kernel, i.e.
     # N(mu, (1 + h^2) Sigma) with h^2 = n^(-1/3) (Scott), so its 68% / 95% regions hold
@@ -144,7 +144,7 @@ def test_unconverged_chains_are_flagged():
 def test_kde_equals_scipy_gaussian_kde():
     from scipy.stats import gaussian_kde
 
-    from jaxsiren import plotting
+    from jaxsiren.study import plotting
 
     # scipy's default bandwidth is Scott's, the kernel covariance n^(-1/3) times the
     # samples', as ours: the same function, summed another way (scipy solves with the

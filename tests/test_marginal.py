@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import jaxsiren as js
-from jaxsiren import fisher
+from jaxsiren.gw import fisher
 
 WRT = js.PARAMETER_NAMES  # tc, phic, mc, eta, theta, phi, psi, v, dl
 

@@ -14,9 +14,9 @@ from scipy import integrate
 import jaxsiren as js
 from jaxsiren.constants import MPC_S, MSUN_S, SIDEREAL_DAY_S
 
-network_module = importlib.import_module("jaxsiren.network")
-psd = importlib.import_module("jaxsiren.psd")
-waveform = importlib.import_module("jaxsiren.waveform")
+network_module = importlib.import_module("jaxsiren.gw.network")
+psd = importlib.import_module("jaxsiren.gw.psd")
+waveform = importlib.import_module("jaxsiren.gw.waveform")
 
 
 def pole_detector(curve):

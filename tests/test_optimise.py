@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxsiren as js
-from jaxsiren import optimise
+from jaxsiren.study import optimise
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ from scipy import integrate, optimize, stats
 import jaxsiren as js
 from jaxsiren.constants import HUBBLE_TIME_GYR_KM_S_MPC
 
-population = importlib.import_module("jaxsiren.population")
+population = importlib.import_module("jaxsiren.sirens.population")
 
 H0, OM = 67.8, 0.308
 

@@ -8,8 +8,8 @@ import pytest
 
 import jaxsiren as js
 
-fisher = importlib.import_module("jaxsiren.fisher")
-priors = importlib.import_module("jaxsiren.priors")
+fisher = importlib.import_module("jaxsiren.gw.fisher")
+priors = importlib.import_module("jaxsiren.sirens.priors")
 
 ET1 = js.et_triangle()[0]
 ONE_IFO = js.network((ET1,))

@@ -17,7 +17,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import jaxsiren as js
-from jaxsiren import catalog, cli, config
+from jaxsiren import cli
+from jaxsiren.sirens import catalog
+from jaxsiren.study import config
 
 SETTINGS = settings(
     max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]

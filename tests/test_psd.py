@@ -5,7 +5,7 @@ import pytest
 from scipy import integrate
 
 import jaxsiren as js
-from jaxsiren.psd import (
+from jaxsiren.gw.psd import (
     inverse_asd,
     log_psd,
     noise_curve_from_table,

@@ -21,9 +21,9 @@ SHARDED = textwrap.dedent(
     jax.config.update("jax_enable_x64", True)
     import equinox as eqx, numpy as np
     import jaxsiren as js
-    from jaxsiren.assemble import cosmology_of, population_of, priors_of
-    from jaxsiren.config import preset
-    from jaxsiren.design import Design, forecast, population_sample
+    from jaxsiren.study.assemble import cosmology_of, population_of, priors_of
+    from jaxsiren.study.config import preset
+    from jaxsiren.study.design import Design, forecast, population_sample
 
     assert len(jax.devices()) == 4, jax.devices()
     cfg = preset("D")  # ET: three detectors compile faster than ET+CE's five

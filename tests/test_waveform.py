@@ -5,7 +5,7 @@ import pytest
 
 import jaxsiren as js
 from jaxsiren.constants import MPC_S, MSUN_S, R_EARTH_S
-from jaxsiren.waveform import amplitude
+from jaxsiren.gw.waveform import amplitude
 
 
 def chirp_mass(m1, m2):
@@ -60,7 +60,7 @@ def test_phase_structure_stationary():
     f = jnp.array([3.0, 30.0, 300.0])
     h = js.strain(ev, det, f, earth_rotation=False)
     fp, fc = js.antenna_pattern(det, ev.theta, ev.phi, ev.psi, ev.tc)
-    nr = jnp.dot(js.detectors.source_direction(ev.theta, ev.phi), js.position(det, ev.tc))
+    nr = jnp.dot(js.gw.detectors.source_direction(ev.theta, ev.phi), js.position(det, ev.tc))
     phi20 = jnp.arctan2(-2 * ev.v * fc, (1 + ev.v**2) * fp)
     expect = 2 * np.pi * f * (ev.tc - nr) - np.pi / 4 - 2 * ev.phic + js.pn_phase(ev.mc, ev.eta, f) - phi20
     np.testing.assert_allclose(jnp.angle(h * jnp.exp(-1j * expect)), 0.0, atol=1e-7)

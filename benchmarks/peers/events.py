@@ -25,7 +25,7 @@ import numpy as np
 
 import jaxsiren as js
 from jaxsiren.constants import SIDEREAL_DAY_S
-from jaxsiren.fisher import ALL_PARAMETERS
+from jaxsiren.gw.fisher import ALL_PARAMETERS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _events import bns_batch  # noqa: E402

@@ -9,7 +9,7 @@ Quadrature (chosen by the convergence study ``benchmarks/bench_snr_convergence.p
 * ``rule="product"`` (default): one grid of nodes uniform in ln f per detector, shared by
   all events, with weights that integrate the tabulated 1/S_n exactly against linear
   interpolation of the smooth rest of the integrand, and an exact partial cell at each
-  event's f_upper (`jaxsiren.psd.ProductGrid`). The ET-D curve has spikes one table cell
+  event's f_upper (`jaxsiren.gw.psd.ProductGrid`). The ET-D curve has spikes one table cell
   wide, which this resolves at any node count.
 * ``rule="simpson"``: nodes mapped onto each event's own band, composite Simpson in ln f;
   converges slowly on spiky curves, kept for comparison.
@@ -30,9 +30,9 @@ from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
-from jaxsiren.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
-from jaxsiren.psd import ProductGrid, inverse_asd, product_grid, product_weights, stack_grids
-from jaxsiren.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain, strain_envelope
+from jaxsiren.gw.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
+from jaxsiren.gw.psd import ProductGrid, inverse_asd, product_grid, product_weights, stack_grids
+from jaxsiren.gw.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain, strain_envelope
 
 RULES = ("product", "simpson")
 
@@ -50,7 +50,7 @@ class Network(eqx.Module):
     detectors: tuple[Detector, ...]
     grids: ProductGrid | None
     """The product-integration grid of each noise curve in the network, stacked (leading
-    axis: curve; `jaxsiren.psd.stack_grids`); None for rule="simpson"."""
+    axis: curve; `jaxsiren.gw.psd.stack_grids`); None for rule="simpson"."""
     f_low: float
     """Lower limit of the inner products [Hz], >= f_lower: a float leaf (a design knob,
     differentiable). The integral starts there exactly, inside the grid laid from f_lower."""
@@ -215,7 +215,7 @@ def whitened_strain(
     derivative of the cut-off is dropped, the usual Fisher convention). With the product
     rule, ``vmap_detectors=True`` computes the detectors as one ``vmap`` over their
     stacked geometry and grids (compiles faster; see `VMAP_DETECTORS_MAX_CHUNK`).
-    ``phase=False`` whitens `jaxsiren.waveform.strain_envelope` instead: the same |h|^2
+    ``phase=False`` whitens `jaxsiren.gw.waveform.strain_envelope` instead: the same |h|^2
     and the same Fisher matrix over parameters of ``PHASE_FREE_FIELDS``, at half the cost.
     """
     f_up = jax.lax.stop_gradient(f_lso(ev))

@@ -10,15 +10,15 @@ import math
 
 import jax
 
-from jaxsiren.config import Configuration, NetworkSpec
+from jaxsiren.analysis.rates import IMPLIED_PRIOR_SOURCES, GWSelection, JointRates, gw_selection, joint_rates
 from jaxsiren.cosmology import FlatLambdaCDM
-from jaxsiren.counterpart import Instrument, Jet, instrument, jet
-from jaxsiren.detectors import SITES, Site, site_detectors
-from jaxsiren.network import Network, network
-from jaxsiren.population import SFR_MODELS, FiducialSFR, Population
-from jaxsiren.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior
-from jaxsiren.psd import load_noise_curve, noise_curve
-from jaxsiren.rates import IMPLIED_PRIOR_SOURCES, GWSelection, JointRates, gw_selection, joint_rates
+from jaxsiren.gw.detectors import SITES, Site, site_detectors
+from jaxsiren.gw.network import Network, network
+from jaxsiren.gw.psd import load_noise_curve, noise_curve
+from jaxsiren.sirens.counterpart import Instrument, Jet, instrument, jet
+from jaxsiren.sirens.population import SFR_MODELS, FiducialSFR, Population
+from jaxsiren.sirens.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior
+from jaxsiren.study.config import Configuration, NetworkSpec
 
 
 def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
@@ -38,7 +38,7 @@ def priors_of(cfg: Configuration) -> tuple[Prior, Prior]:
 def priors_from(kind: str, sigma_v, sigma_iota) -> tuple[Prior, Prior]:
     """(analysis prior, drawn prior) of a prior kind ("face_on", "measured_v", "jet");
     the widths may be traced (the design's knobs). "implied" is computed from a jet model
-    and an instrument by `jaxsiren.rates.joint_rates` (see `jaxsiren.pipeline.simulate`)."""
+    and an instrument by `jaxsiren.analysis.rates.joint_rates` (see `jaxsiren.study.pipeline.simulate`)."""
     if kind == "implied":
         raise ValueError(
             'prior "implied" is computed from the jet and instrument: use jaxsiren.joint_rates(...).prior'
@@ -64,7 +64,7 @@ def _rates_key(cfg: Configuration):
 
 
 def gw_selection_of(cfg: Configuration, n_sources: int = IMPLIED_PRIOR_SOURCES, **grid) -> GWSelection:
-    """The sources and SNRs behind `joint_rates_of` (`jaxsiren.rates.gw_selection`): one per
+    """The sources and SNRs behind `joint_rates_of` (`jaxsiren.analysis.rates.gw_selection`): one per
     network, cosmology, population and seed, shared by every jet and instrument."""
     return gw_selection(
         _rates_key(cfg),

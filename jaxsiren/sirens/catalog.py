@@ -22,12 +22,12 @@ from jaxsiren._checks import require_x64
 from jaxsiren._compile import jit
 from jaxsiren._io import atomic_write
 from jaxsiren.cosmology import Cosmology
-from jaxsiren.counterpart import Instrument, Jet, detection_probability
-from jaxsiren.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
-from jaxsiren.network import DEFAULT_CHUNK, Network, snr
-from jaxsiren.population import SOURCE_CHUNK, Population, Sources, draw_sources, redshift_table
-from jaxsiren.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
-from jaxsiren.waveform import SourceParams
+from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
+from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
+from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
+from jaxsiren.sirens.population import SOURCE_CHUNK, Population, Sources, draw_sources, redshift_table
+from jaxsiren.sirens.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
 
 # Column name (with unit) -> field of Catalog, in file order.
 COLUMNS = {

@@ -11,20 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from jaxsiren.assemble import (
-    cosmology_of,
-    counterpart_of,
-    joint_rates_of,
-    network_of,
-    population_of,
-    priors_of,
-)
-from jaxsiren.catalog import Catalog, simulate_catalog
-from jaxsiren.config import Configuration
-from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
-from jaxsiren.detectors import et_triangle
-from jaxsiren.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
-from jaxsiren.gp import (
+from jaxsiren.analysis.gp import (
     departure_redshift,
     depth_of_precision,
     fit_gp,
@@ -33,18 +20,31 @@ from jaxsiren.gp import (
     load_ohd,
     reconstruct,
 )
-from jaxsiren.inference import (
+from jaxsiren.analysis.inference import (
     catalog_data,
     events_for_precision,
     fisher_sigmas,
     sample_posterior,
     subset_errors,
 )
-from jaxsiren.network import network
-from jaxsiren.population import redshift_table
-from jaxsiren.priors import FaceOnPrior, FlatPrior, distance_error, lensing_error
-from jaxsiren.stream import DEFAULT_PART_SIZE, StreamedCatalog, stream_catalog
-from jaxsiren.waveform import SourceParams
+from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
+from jaxsiren.gw.detectors import et_triangle
+from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
+from jaxsiren.gw.network import network
+from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.catalog import Catalog, simulate_catalog
+from jaxsiren.sirens.population import redshift_table
+from jaxsiren.sirens.priors import FaceOnPrior, FlatPrior, distance_error, lensing_error
+from jaxsiren.sirens.stream import DEFAULT_PART_SIZE, StreamedCatalog, stream_catalog
+from jaxsiren.study.assemble import (
+    cosmology_of,
+    counterpart_of,
+    joint_rates_of,
+    network_of,
+    population_of,
+    priors_of,
+)
+from jaxsiren.study.config import Configuration
 
 # GW170817-like masses of the paper's Fig. sigma_vs_v: source-frame chirp mass 1.188 Msun,
 # m2/m1 = 0.85 (so eta = q/(1+q)^2).
@@ -170,7 +170,7 @@ def simulate_stream(
     batch_size: int | None = None,
 ) -> StreamedCatalog:
     """The catalog of a configuration streamed into the folder `out` in parts of
-    `part_size` events (`jaxsiren.stream`): memory of one part, resumed if interrupted."""
+    `part_size` events (`jaxsiren.sirens.stream`): memory of one part, resumed if interrupted."""
     args = _simulation_arguments(cfg, batch_size)
     return stream_catalog(
         out,

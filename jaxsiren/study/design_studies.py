@@ -8,7 +8,7 @@
    without the two CE.
 4. Which detector's noise matters most: d sigma(H0)/d ln a_k for every detector of B.
 
-Every number comes from `jaxsiren.design.forecast` on a fixed population sample (its
+Every number comes from `jaxsiren.study.design.forecast` on a fixed population sample (its
 size is in the report); nothing is tabulated by hand.
 """
 
@@ -17,9 +17,9 @@ import math
 import jax
 import numpy as np
 
-from jaxsiren.config import preset
-from jaxsiren.design import DEFAULT_TAU, Design, forecast, population_sample
-from jaxsiren.optimise import optimise, parse_knobs, scan, sigma_v_for
+from jaxsiren.study.config import preset
+from jaxsiren.study.design import DEFAULT_TAU, Design, forecast, population_sample
+from jaxsiren.study.optimise import optimise, parse_knobs, scan, sigma_v_for
 
 NETWORK_STUDY = (
     "ET-Sardinia",

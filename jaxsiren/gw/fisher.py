@@ -2,7 +2,7 @@ r"""Fisher matrices of a batch of events by forward-mode autodiff (paper Eqs. 12
 
 $\Gamma_{ij} = \sum_I (\partial_i \tilde h_I | \partial_j \tilde h_I)$ is computed as
 $\Re \sum_k \partial_i \hat h_k^* \partial_j \hat h_k$ over the whitened strains of every
-detector (`jaxsiren.network.whitened_strain`), with the Jacobian from ``jax.jacfwd``
+detector (`jaxsiren.gw.network.whitened_strain`), with the Jacobian from ``jax.jacfwd``
 (few real inputs, thousands of complex outputs) and ``vmap`` outside it; the batch runs
 in chunks under ``lax.map`` so memory stays bounded. No derivative is written by hand.
 
@@ -20,8 +20,8 @@ from jaxtyping import Array, Float
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
 from jaxsiren._compile import jit
-from jaxsiren.network import Network, as_batch, detectors_by_vmap, whitened_strain
-from jaxsiren.waveform import PARAMETER_NAMES, PHASE_FREE_FIELDS, SourceParams
+from jaxsiren.gw.network import Network, as_batch, detectors_by_vmap, whitened_strain
+from jaxsiren.gw.waveform import PARAMETER_NAMES, PHASE_FREE_FIELDS, SourceParams
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
 _PARAMETERS = {
@@ -93,7 +93,7 @@ def event_fisher(
 ):
     """The (k, k) Fisher matrix of one event (scalar fields) over `wrt`: pure, for vmap/grad.
 
-    `vmap_detectors`: see `jaxsiren.network.whitened_strain` (same result to rounding).
+    `vmap_detectors`: see `jaxsiren.gw.network.whitened_strain` (same result to rounding).
     When no parameter of `wrt` moves the phase (the paper's (d_L, v), and psi), the
     Jacobian is that of the strain envelope (`needs_phase`): the unimodular phase factor
     cancels in every entry, exactly.

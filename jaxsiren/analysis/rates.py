@@ -28,12 +28,13 @@ import numpy as np
 from jaxsiren._checks import require_x64
 from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
+from jaxsiren.analysis.inference import cosmology_fisher
 from jaxsiren.cosmology import Cosmology
-from jaxsiren.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
-from jaxsiren.fisher import fisher_matrix, invert_fisher
-from jaxsiren.inference import cosmology_fisher
-from jaxsiren.network import Network, snr
-from jaxsiren.population import (
+from jaxsiren.gw.fisher import fisher_matrix, invert_fisher
+from jaxsiren.gw.network import Network, snr
+from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
+from jaxsiren.sirens.population import (
     Population,
     RedshiftTable,
     draw_sources,
@@ -42,8 +43,7 @@ from jaxsiren.population import (
     redshift_table,
     table_from_density,
 )
-from jaxsiren.priors import FlatPrior, TabulatedPrior, distance_error, lensing_error, total_error
-from jaxsiren.waveform import SourceParams
+from jaxsiren.sirens.priors import FlatPrior, TabulatedPrior, distance_error, lensing_error, total_error
 
 DEFAULT_LOCAL_RATE = 300.0
 """Local BNS merger rate [Gpc^-3 yr^-1]: the fiducial of Nitz & Dal Canton 2021

@@ -25,7 +25,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
 from jaxsiren.constants import OMEGA_EARTH_RAD_S, R_EARTH_S
-from jaxsiren.psd import NoiseCurve, noise_curve
+from jaxsiren.gw.psd import NoiseCurve, noise_curve
 
 
 class Detector(eqx.Module):
@@ -140,7 +140,7 @@ class Site:
     shape: str
     """"L" (one L-shaped interferometer) or "triangle" (three V's, zeta = 60 deg)."""
     curve: str
-    """Default noise curve (a name of `jaxsiren.psd.BUILTIN_CURVES`)."""
+    """Default noise curve (a name of `jaxsiren.gw.psd.BUILTIN_CURVES`)."""
     source: str
 
 

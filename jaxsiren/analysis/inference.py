@@ -23,11 +23,11 @@ import numpy as np
 from jaxsiren._checks import require_x64
 from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
-from jaxsiren.catalog import Catalog
 from jaxsiren.constants import C_KM_S
 from jaxsiren.cosmology import Cosmology, luminosity_distance
-from jaxsiren.fisher import invert_fisher
-from jaxsiren.priors import total_error
+from jaxsiren.gw.fisher import invert_fisher
+from jaxsiren.sirens.catalog import Catalog
+from jaxsiren.sirens.priors import total_error
 
 
 def _blackjax():

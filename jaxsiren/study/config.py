@@ -1,6 +1,6 @@
 """Configurations of a study: frozen, validated dataclasses read from and written to TOML.
 
-No JAX and no physics here: `jaxsiren.pipeline` turns a `Configuration` into networks,
+No JAX and no physics here: `jaxsiren.study.pipeline` turns a `Configuration` into networks,
 priors and populations. The paper's presets are A-D (paper Sec. 2.4) and the variants of
 its Sec. 5.
 """
@@ -10,7 +10,7 @@ import math
 import tomllib
 from pathlib import Path
 
-# Named networks, sites and curves (jaxsiren.network.NETWORKS, detectors.SITES,
+# Named networks, sites and curves (jaxsiren.gw.network.NETWORKS, detectors.SITES,
 # psd.BUILTIN_CURVES: kept equal by tests/test_config.py, since this module imports no JAX).
 NETWORKS = ("ET", "ET+CE", "ET-2L", "ET-2L-45", "ET-2L+CE", "ET-2L-45+CE", "ET-Sardinia",
             "ET-Meuse-Rhine", "ET-Sardinia+CE", "ET-Meuse-Rhine+CE", "HLVKI+")  # fmt: skip
@@ -19,7 +19,7 @@ SITES = ("ET", "CE-USA", "CE-AUS", "ET-Sardinia", "ET-Meuse-Rhine", "ET-Lusatia"
 CURVES = ("ET-D", "CE2-40-CBO", "ET-10-XYL", "ET-15-XYL", "CE-40", "CE-20", "A+", "A#", "V+", "K+",
           "Voyager-CBO")  # fmt: skip
 SHAPES = ("L", "triangle")
-# jaxsiren.counterpart.JETS and INSTRUMENTS (kept equal by tests/test_config.py).
+# jaxsiren.sirens.counterpart.JETS and INSTRUMENTS (kept equal by tests/test_config.py).
 JETS = ("gaussian-gw170817", "power-law-salafia2023")
 INSTRUMENTS = ("Fermi-GBM", "Swift-BAT", "SVOM-ECLAIRs", "THESEUS-XGIS")
 PRIORS = ("face_on", "measured_v", "jet", "implied")
@@ -178,8 +178,9 @@ class Configuration:
     local_rate: float = 300.0
     """Local BNS merger rate [Gpc^-3 yr^-1] (rates only; Nitz & Dal Canton 2021 fiducial)."""
     implied_prior_sources: int = 16_384
-    """Sources drawn to compute the prior "implied" (default: `jaxsiren.rates.IMPLIED_PRIOR_SOURCES`);
-    fewer make a faster, noisier prior (`reproduce --fast` uses 2048)."""
+    """Sources drawn to compute the prior "implied" (default:
+    `jaxsiren.analysis.rates.IMPLIED_PRIOR_SOURCES`); fewer make a faster, noisier prior
+    (`reproduce --fast` uses 2048)."""
 
     def __post_init__(self):
         def bad(field, allowed):

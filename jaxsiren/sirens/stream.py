@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from jaxsiren._io import atomic_write, process_0_value, unreadable
-from jaxsiren.catalog import COLUMNS, Catalog, simulate_catalog
+from jaxsiren.sirens.catalog import COLUMNS, Catalog, simulate_catalog
 
 FORMAT = "jaxsiren-stream-1"
 INDEX = "index.json"

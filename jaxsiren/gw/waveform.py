@@ -24,7 +24,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
 from jaxsiren.constants import EULER_GAMMA, MPC_S, MSUN_S
-from jaxsiren.detectors import Detector, antenna_pattern, position, source_direction
+from jaxsiren.gw.detectors import Detector, antenna_pattern, position, source_direction
 
 # The nine parameters in the paper's order (Sec. 2.2).
 PARAMETER_NAMES = ("tc", "phic", "mc", "eta", "theta", "phi", "psi", "v", "dl")

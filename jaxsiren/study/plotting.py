@@ -35,7 +35,7 @@ def plot_sigma_vs_v(result) -> plt.Figure:
     """Paper Fig. sigma_vs_v: mean sigma_dL/d_L against v, solid/dashed for the two sigma_v.
 
     `result` has arrays ``v`` (n_v,), ``z`` (n_z,), ``sigma_v`` (n_s,) and ``rel_error``
-    (n_z, n_s, n_v), as returned by `jaxsiren.pipeline.sigma_vs_v_study`.
+    (n_z, n_s, n_v), as returned by `jaxsiren.study.pipeline.sigma_vs_v_study`.
     """
     fig, ax = plt.subplots(figsize=(5.2, 4.0))
     styles = ("-", "--", ":", "-.")
@@ -177,7 +177,7 @@ def plot_sfr_comparison(cats: dict, theories: dict, z_max: float = 10.0) -> plt.
 def plot_lcdm_errors(subsets: dict, h0: float, target: float = 0.01) -> plt.Figure:
     """Paper Fig. lcdm error: sigma(H0)/H0 and sigma(Om) against the number of events.
 
-    `subsets` maps a label to a `jaxsiren.inference.SubsetErrors`; the line is the median
+    `subsets` maps a label to a `jaxsiren.analysis.inference.SubsetErrors`; the line is the median
     over random subsets, the band their 16-84% range, dotted the N^(-1/2) law of the first.
     """
     fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.8))

@@ -48,7 +48,14 @@ from jaxtyping import Array
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh
 from jaxsiren._compile import jit
-from jaxsiren.assemble import (
+from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
+from jaxsiren.gw.fisher import fisher_matrix
+from jaxsiren.gw.network import Network
+from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
+from jaxsiren.sirens.population import draw_sources, redshift_table
+from jaxsiren.sirens.priors import FaceOnPrior, Prior, distance_error, lensing_error
+from jaxsiren.study.assemble import (
     cosmology_of,
     counterpart_of,
     joint_rates_of,
@@ -56,14 +63,7 @@ from jaxsiren.assemble import (
     population_of,
     priors_from,
 )
-from jaxsiren.config import Configuration
-from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
-from jaxsiren.counterpart import Instrument, Jet, detection_probability
-from jaxsiren.fisher import fisher_matrix
-from jaxsiren.network import Network
-from jaxsiren.population import draw_sources, redshift_table
-from jaxsiren.priors import FaceOnPrior, Prior, distance_error, lensing_error
-from jaxsiren.waveform import SourceParams
+from jaxsiren.study.config import Configuration
 
 DEFAULT_TAU = 1.0
 PRIOR_KINDS = ("face_on", "measured_v", "jet", "implied")

@@ -27,11 +27,11 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxsiren import assemble, pipeline, plotting
 from jaxsiren._io import atomic_write, process_0_value, unreadable
-from jaxsiren.catalog import write_catalog
-from jaxsiren.config import preset
-from jaxsiren.inference import write_chains
+from jaxsiren.analysis.inference import write_chains
+from jaxsiren.sirens.catalog import write_catalog
+from jaxsiren.study import assemble, pipeline, plotting
+from jaxsiren.study.config import preset
 
 PAPER_CONFIGS = ("A", "B", "C", "D")
 FURTHER = {
@@ -68,9 +68,9 @@ class Settings:
 def code_version() -> str:
     """jaxsiren's version and a hash of its source files: what made a stored stage."""
     h = hashlib.sha256()
-    for f in sorted(resources.files("jaxsiren").iterdir(), key=lambda p: p.name):
-        if f.name.endswith(".py"):
-            h.update(f.name.encode() + f.read_bytes())
+    root = Path(str(resources.files("jaxsiren")))
+    for f in sorted(root.rglob("*.py")):  # every module, in every subpackage
+        h.update(f.relative_to(root).as_posix().encode() + f.read_bytes())
     return f"{version('jaxsiren')}+{h.hexdigest()[:16]}"
 
 

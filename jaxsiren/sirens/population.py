@@ -29,8 +29,8 @@ from jaxsiren.cosmology import (
     hubble_time,
     luminosity_distance,
 )
-from jaxsiren.priors import Prior
-from jaxsiren.waveform import SourceParams
+from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.priors import Prior
 
 
 class SFR(eqx.Module):

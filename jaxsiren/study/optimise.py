@@ -5,7 +5,7 @@ Knobs are named ``KIND:DETECTOR`` (KIND one of gamma, lat, lon, noise; DETECTOR 
 detector's name in the network, e.g. ``gamma:CE-AUS``) or ``sigma_v``, ``sigma_iota``,
 ``threshold``, ``f_low``. Each knob x lives in a box [lo, hi] and is optimised as
 x = lo + (hi - lo) sigmoid(u) over unconstrained u with BFGS, the gradient from `jax.grad`
-of `jaxsiren.design.forecast`.
+of `jaxsiren.study.design.forecast`.
 """
 
 import dataclasses
@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsiren.design import Design, PopulationSample, forecast
+from jaxsiren.study.design import Design, PopulationSample, forecast
 
 KINDS = {"gamma": "gamma", "lat": "latitude", "lon": "longitude", "noise": "noise_scale"}
 GLOBAL = {"sigma_v": "sigma_v", "sigma_iota": "sigma_iota", "threshold": "snr_threshold"}
