@@ -70,6 +70,9 @@ def test_fast_distance_model():
         ref = [integrate.quad(lambda t: 1 / efunc(t), 0, zz, epsabs=0, epsrel=1e-13)[0] for zz in z]
         expect = (1 + z) * js.constants.C_KM_S / h0 * np.array(ref)
         np.testing.assert_allclose(model(c), expect, rtol=2e-12)
+    # Catalogs of one size, with other redshifts, share one shape (one compiled sampler).
+    a, b = (inference.distance_model(np.random.default_rng(s).uniform(0.01, 3.0, 1000)) for s in (3, 4))
+    assert a.nodes.shape == b.nodes.shape == (1256, 3)
 
 
 @pytest.fixture(scope="module")

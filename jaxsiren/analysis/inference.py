@@ -223,11 +223,16 @@ def distance_model(z) -> DistanceModel:
     x, w = np.polynomial.legendre.leggauss(DISTANCE_NODES)
     ends = np.empty(len(z), dtype=int)
     ends[order] = np.cumsum(pieces) - 1
+    nodes, weights = a[:, None] + per[:, None] * (x + 1) / 2, per[:, None] / 2 * w
+    # N events make N pieces plus the splits of wide gaps (tens for 1,000 events). Padded
+    # with weightless pieces to N + 256 k, k >= 1, so catalogs of one size share one
+    # compiled sampler.
+    splits = len(a) - len(z)
+    pad = len(z) + 256 * max(1, -(-splits // 256)) - len(a)
+    nodes = np.concatenate([nodes, np.ones((pad, DISTANCE_NODES))])
+    weights = np.concatenate([weights, np.zeros((pad, DISTANCE_NODES))])
     return DistanceModel(
-        z=jnp.asarray(z),
-        nodes=jnp.asarray(a[:, None] + per[:, None] * (x + 1) / 2),
-        weights=jnp.asarray(per[:, None] / 2 * w),
-        ends=jnp.asarray(ends),
+        z=jnp.asarray(z), nodes=jnp.asarray(nodes), weights=jnp.asarray(weights), ends=jnp.asarray(ends)
     )
 
 
