@@ -121,8 +121,8 @@ def _train(z, y, sigma, init, kernel, flags=None):
     def nll(p, _):
         return -_build(p[0], p[1], z, sigma, kernel, False, flags).log_probability(y)
 
-    tol = TRAIN_TOL
-    sol = optx.minimise(nll, optx.BFGS(rtol=tol, atol=tol), init, max_steps=400, throw=False)
+    solver = optx.BFGS(rtol=TRAIN_TOL, atol=TRAIN_TOL)
+    sol = optx.minimise(nll, solver, init, max_steps=400, throw=False)
     return sol.value, nll(sol.value, None)
 
 

@@ -268,8 +268,6 @@ def joint_rates(
     instruments; the result is the same as without it.
     """
     require_x64("jaxsiren.joint_rates")
-    if not n_sources >= 100:
-        raise ValueError(f"n_sources must be >= 100, got {n_sources}")
     if not local_rate > 0:
         raise ValueError(f"local_rate must be > 0 [Gpc^-3 yr^-1], got {local_rate}")
     if not snr_threshold > 0:

@@ -205,11 +205,6 @@ def instrument(name: str) -> Instrument:
     return INSTRUMENTS[name]
 
 
-def _log_spectrum(jet: Jet, log_e_kev, e_peak_kev):
-    """ln N(E) of the cut-off power law (unnormalised), from ln E (E in keV)."""
-    return jet.alpha_spec * log_e_kev - (2.0 + jet.alpha_spec) * jnp.exp(log_e_kev) / e_peak_kev
-
-
 def _log_band_integral(jet, lo_kev, hi_kev, e_peak_kev, moment):
     """ln int E^moment N(E) dE over [lo, hi] (Gauss-Legendre in ln E, summed in logs so a
     spectrum far softer than the band gives a large negative number, not log(0)).
@@ -218,7 +213,8 @@ def _log_band_integral(jet, lo_kev, hi_kev, e_peak_kev, moment):
     weights and powers are computed on the band's own shape, so a grid of sources x
     inclinations costs one multiply-add and one exponential per (pair, node)."""
     u, w = gauss_legendre(jnp.log(lo_kev), jnp.log(hi_kev), _N_ENERGY_NODES)
-    # dE = E du: one more power of E. Written as (per node) - E * (per E_peak).
+    # ln[E^moment N(E) E] with N(E) = E^alpha exp(-(2 + alpha) E/E_p) (dE = E du), written
+    # as (per node) - E * (per E_peak).
     per_node = jnp.log(w) + (moment + 1.0 + jet.alpha_spec) * u
     softness = (2.0 + jet.alpha_spec) / jnp.asarray(e_peak_kev)[..., None]
     return jax.scipy.special.logsumexp(per_node - jnp.exp(u) * softness, axis=-1)
