@@ -220,11 +220,24 @@ def whitened_strain(
     """
     f_up = jax.lax.stop_gradient(f_lso(ev))
     strain_of = strain if phase else strain_envelope
-    if net.grids is None or not vmap_detectors:
+    if net.grids is None:
         rows = []
         for k, det in enumerate(net.detectors):
             f, weight = detector_grid(net, k, f_up)
             rows.append(weight * strain_of(ev, det, f, earth_rotation))
+        return jnp.stack(rows)
+    if not vmap_detectors:
+        # Detectors of one noise curve share its nodes and weights: each distinct grid is
+        # computed once (its weights are ~70% of a detector's traced program), not once
+        # per detector; the same operations, so the same numbers.
+        roots = {}
+        rows = []
+        for k, det in enumerate(net.detectors):
+            g = net.grid_of[k]
+            if g not in roots:
+                roots[g] = _product_root(jax.tree.map(lambda x: x[g], net.grids), net.f_low, f_up)
+            f, root = roots[g]
+            rows.append(root / det.noise_scale * strain_of(ev, det, f, earth_rotation))
         return jnp.stack(rows)
     first = net.detectors[0]
 
