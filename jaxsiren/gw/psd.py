@@ -164,8 +164,9 @@ def noise_curve(name: str) -> NoiseCurve:
 # serves every event.
 
 
-def _exp_poly_moments(d, lw_a, lw_b, xp=np):
-    """M_p = ∫ e^{lw} t^p du (p = 0, 1, 2) over a segment of width d; lw linear from lw_a to lw_b.
+def _exp_poly_moments(d, lw_a, lw_b, xp=np, second: bool = True):
+    """M_p = ∫ e^{lw} t^p du (p = 0, 1 and, with `second`, 2) over a segment of width d; lw
+    linear from lw_a to lw_b.
 
     t runs from 0 to 1 across the segment. Exact, with Taylor series where the exponent
     changes by less than 1e-3 (where the closed forms cancel).
@@ -174,23 +175,23 @@ def _exp_poly_moments(d, lw_a, lw_b, xp=np):
     small = xp.abs(x) < 1e-3
     xs = xp.where(small, 1.0, x)
     ex = xp.exp(xs)
+    scale = d * xp.exp(lw_a)
     m0 = xp.where(small, 1 + x / 2 + x**2 / 6 + x**3 / 24 + x**4 / 120, xp.expm1(xs) / xs)
     m1 = xp.where(small, 1 / 2 + x / 3 + x**2 / 8 + x**3 / 30 + x**4 / 144, (ex * (xs - 1.0) + 1.0) / xs**2)
+    if not second:
+        return scale * m0, scale * m1
     m2 = xp.where(
         small, 1 / 3 + x / 4 + x**2 / 10 + x**3 / 36 + x**4 / 168, (ex * (xs**2 - 2 * xs + 2) - 2) / xs**3
     )
-    scale = d * xp.exp(lw_a)
     return scale * m0, scale * m1, scale * m2
 
 
-def _linear_pieces(nodes, a, b, lw_a, lw_b, xp=np, cell=None):
-    """∫ W (1 - s) and ∫ W s over segments [a, b], each inside one node cell; s = place in the
-    cell (`cell`: its index, found from `a` when not given)."""
-    if cell is None:
-        cell = xp.clip(xp.searchsorted(nodes, a, side="right") - 1, 0, nodes.shape[0] - 2)
-    h = nodes[cell + 1] - nodes[cell]
-    s_a, s_b = (a - nodes[cell]) / h, (b - nodes[cell]) / h
-    m0, m1, _ = _exp_poly_moments(b - a, lw_a, lw_b, xp)
+def _linear_pieces(x_left, x_right, a, b, lw_a, lw_b, xp=np):
+    """∫ W (1 - s) and ∫ W s over segments [a, b], each inside the node cell [x_left, x_right];
+    s = place in the cell."""
+    h = x_right - x_left
+    s_a, s_b = (a - x_left) / h, (b - x_left) / h
+    m0, m1 = _exp_poly_moments(b - a, lw_a, lw_b, xp, second=False)
     # s = s_a + (s_b - s_a) t along the segment.
     s_int = s_a * m0 + (s_b - s_a) * m1
     return m0 - s_int, s_int
@@ -236,8 +237,8 @@ def product_grid(curve: NoiseCurve, u_lo: float, u_hi: float, n: int) -> Product
     fine = np.unique(np.concatenate([nodes, knots]))
     lw = -(4.0 / 3.0) * fine - np.interp(fine, curve.log_f, curve.log_psd)
     a, b, lw_a, lw_b = fine[:-1], fine[1:], lw[:-1], lw[1:]
-    seg_l, seg_r = _linear_pieces(nodes, a, b, lw_a, lw_b)
     cell = np.clip(np.searchsorted(nodes, a, side="right") - 1, 0, n - 2)
+    seg_l, seg_r = _linear_pieces(nodes[cell], nodes[cell + 1], a, b, lw_a, lw_b)
     # Running sums that restart at every node: no subtraction of large running totals, so
     # the weights of low-sensitivity cells keep their digits.
     cum_l, cum_r = np.zeros(fine.size), np.zeros(fine.size)
@@ -323,9 +324,12 @@ def product_weights(grid: ProductGrid, u_cut):
     Whole panels below the cut: quadratic weights (one row of `ProductGrid.below`); the
     panel holding the cut: linear weights with the exact partial integral; above: zero.
     Only the (at most four) weights of the cut panel are computed per call, which keeps
-    the per-event program small (it is inlined into every SNR and Fisher program).
+    the per-event program small (it is inlined into every SNR and Fisher program): the
+    table entries it needs are read with one `dynamic_slice` per table (indices are
+    clipped into range first, so jnp indexing's wrap-around of negative indices, five
+    operations per read, is not needed).
     """
-    x, fine, lw = (jnp.asarray(a) for a in (grid.u_nodes, grid.u_fine, grid.lw_fine))
+    x, fine = jnp.asarray(grid.u_nodes), jnp.asarray(grid.u_fine)
     n, m = x.shape[0], fine.shape[0]
     u = jnp.clip(u_cut, x[0], x[-1])
     everything = u >= x[-1]
@@ -334,14 +338,18 @@ def product_weights(grid: ProductGrid, u_cut):
     # The cut cell c, whole up to the table point fine[j] <= u (running sums) plus the
     # exact partial integral from fine[j] to u; fine[j] lies in cell c (nodes are in fine).
     j = jnp.clip(jnp.searchsorted(fine, u, side="right") - 1, 0, m - 2)
-    slope = (lw[j + 1] - lw[j]) / (fine[j + 1] - fine[j])
-    part_l, part_r = _linear_pieces(x, fine[j], u, lw[j], lw[j] + slope * (u - fine[j]), jnp, cell=c)
-    cut_l = jnp.asarray(grid.cum_left)[j] + part_l
-    cut_r = jnp.asarray(grid.cum_right)[j] + part_r
-    # The panel's first cell, whole, when the cut is in its second (c odd).
+    at_j = jnp.stack([fine, jnp.asarray(grid.lw_fine), jnp.asarray(grid.cum_left), jnp.asarray(grid.cum_right)], 1)
+    (f0, lw0, cum_l, cum_r), (f1, lw1, _, _) = jax.lax.dynamic_slice_in_dim(at_j, j, 2)
+    x0, x1 = jax.lax.dynamic_slice_in_dim(x, c, 2)
+    slope = (lw1 - lw0) / (f1 - f0)
+    part_l, part_r = _linear_pieces(x0, x1, f0, u, lw0, lw0 + slope * (u - f0), jnp)
+    cut_l, cut_r = cum_l + part_l, cum_r + part_r
+    # The panel's first cell, whole, when the cut is in its second (c odd, so c - 1 >= 0).
     whole = (c % 2 == 1) & ~everything
+    lin = jnp.stack([jnp.asarray(grid.lin_left), jnp.asarray(grid.lin_right)], 1)
+    prev_l, prev_r = jax.lax.dynamic_index_in_dim(lin, jnp.maximum(c - 1, 0), keepdims=False)
     k = jnp.arange(n)
-    prev_l, prev_r = jnp.asarray(grid.lin_left)[c - 1], jnp.asarray(grid.lin_right)[c - 1]
     left = jnp.where((k == c) & ~everything, cut_l, jnp.where(whole & (k == c - 1), prev_l, 0.0))
     right = jnp.where((k == c + 1) & ~everything, cut_r, jnp.where(whole & (k == c), prev_r, 0.0))
-    return jnp.asarray(grid.below)[p] + (left + right)
+    below = jax.lax.dynamic_index_in_dim(jnp.asarray(grid.below), p, keepdims=False)
+    return below + (left + right)
