@@ -26,7 +26,10 @@ grid = {"n_freq": 41} if args.small else {}
 design = js.Design.from_config(cfg, **grid)
 sample = js.population_sample(cfg, jax.random.key(0), 512 if args.small else 8192)
 
-value, grad = jax.value_and_grad(lambda d: js.forecast(d, sample).sigma_H0_over_H0)(design)
+# The forecast and d sigma(H0)/H0 / d(every knob) in one compiled program; the same
+# numbers as jax.value_and_grad(lambda d: js.forecast(d, sample).sigma_H0_over_H0)(design).
+fc, grad = js.forecast_gradient(design, sample)
+value = fc.sigma_H0_over_H0
 print(f"{cfg.name}: sigma(H0)/H0 = {float(value):.4%}")
 print(f"  d/d sigma_v = {float(grad.sigma_v):.4g}, d/d rho_th = {float(grad.snr_threshold):.3g}")
 table = {}

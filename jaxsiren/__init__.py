@@ -72,7 +72,14 @@ from jaxsiren.sirens.priors import (
 from jaxsiren.sirens.stream import StreamedCatalog, open_stream, stream_catalog
 from jaxsiren.study import assemble
 from jaxsiren.study.config import Configuration, load_configuration, preset
-from jaxsiren.study.design import Design, Forecast, PopulationSample, forecast, population_sample
+from jaxsiren.study.design import (
+    Design,
+    Forecast,
+    PopulationSample,
+    forecast,
+    forecast_gradient,
+    population_sample,
+)
 
 __version__ = "0.1.0"
 
@@ -90,6 +97,7 @@ __all__ = [
     "PopulationSample",
     "assemble",
     "forecast",
+    "forecast_gradient",
     "population_sample",
     "Catalog",
     "Configuration",

@@ -71,7 +71,11 @@ def test_gradient_against_central_differences(name, cosmo):
     design = eqx.tree_at(lambda d: d.network.f_low, design, 2.0)
     sample = js.population_sample(cfg, jax.random.key(3), 128)
     fn = lambda d: js.forecast(d, sample).sigma_H0_over_H0  # noqa: E731
-    grad = jax.grad(fn)(design)
+    if name == "ET":  # the one-program gradient ...
+        fc, grad = js.forecast_gradient(design, sample)
+        assert float(fc.sigma_H0_over_H0) == pytest.approx(float(fn(design)), rel=1e-12)
+    else:  # ... and a caller's own jax.grad of the forecast, both against differences
+        grad = jax.grad(fn)(design)
     assert isinstance(grad, js.Design)
     scale = max(abs(float(g(grad)) * float(g(design))) for _, g in _leaves(design))
     for label, get in _leaves(design):
@@ -107,8 +111,8 @@ def test_no_nan_at_the_edges(setup_c):
     )
     terms = dz.forecast_terms(design, edited)
     assert float(terms.snr[0]) > 100 and float(terms.weight[1]) < 1e-9
-    value, grad = jax.value_and_grad(lambda d: js.forecast(d, edited).sigma_H0_over_H0)(design)
-    assert np.isfinite(float(value))
+    fc, grad = js.forecast_gradient(design, edited)
+    assert np.isfinite(float(fc.sigma_H0_over_H0))
     for leaf in jax.tree.leaves(grad):
         assert np.all(np.isfinite(np.asarray(leaf)))
     assert n == edited.z.shape[0]
@@ -123,6 +127,8 @@ def test_design_validation():
         js.Design(design.network, 0.05, 0.1, 8.0, 1000.0, prior="flat")
     with pytest.raises(ValueError, match="n_sources"):
         js.population_sample(cfg, jax.random.key(0), 0)
+    with pytest.raises(ValueError, match="of must be one of"):
+        js.forecast_gradient(design, None, of="fisher")  # a matrix: no gradient of a scalar
     assert jnp.asarray(design.sigma_v).dtype == jnp.float64 or isinstance(design.sigma_v, float)
 
 
@@ -150,7 +156,7 @@ def test_counterpart_design_gradients_reach_the_jet(cosmo):
     gw = jax.scipy.special.ndtr(terms.snr - design.snr_threshold)
     np.testing.assert_allclose(np.asarray(terms.weight), np.asarray(gw * p_grb), rtol=1e-12)
     fn = lambda d: js.forecast(d, sample).sigma_H0_over_H0  # noqa: E731
-    grad = jax.grad(fn)(design)
+    _, grad = js.forecast_gradient(design, sample)
     for get in (lambda d: d.counterpart[0].theta_c, lambda d: d.counterpart[0].l_core):
         x = float(get(design))
         h = 1e-5 * abs(x)

@@ -235,7 +235,7 @@ def whitened_strain(
         for k, det in enumerate(net.detectors):
             g = net.grid_of[k]
             if g not in roots:
-                roots[g] = _product_root(jax.tree.map(lambda x: x[g], net.grids), net.f_low, f_up)
+                roots[g] = _product_root(jax.tree.map(lambda x, g=g: x[g], net.grids), net.f_low, f_up)
             f, root = roots[g]
             rows.append(root / det.noise_scale * strain_of(ev, det, f, earth_rotation))
         return jnp.stack(rows)

@@ -338,7 +338,7 @@ def product_weights(grid: ProductGrid, u_cut):
     # The cut cell c, whole up to the table point fine[j] <= u (running sums) plus the
     # exact partial integral from fine[j] to u; fine[j] lies in cell c (nodes are in fine).
     j = jnp.clip(jnp.searchsorted(fine, u, side="right") - 1, 0, m - 2)
-    at_j = jnp.stack([fine, jnp.asarray(grid.lw_fine), jnp.asarray(grid.cum_left), jnp.asarray(grid.cum_right)], 1)
+    at_j = jnp.stack([fine, *(jnp.asarray(a) for a in (grid.lw_fine, grid.cum_left, grid.cum_right))], 1)
     (f0, lw0, cum_l, cum_r), (f1, lw1, _, _) = jax.lax.dynamic_slice_in_dim(at_j, j, 2)
     x0, x1 = jax.lax.dynamic_slice_in_dim(x, c, 2)
     slope = (lw1 - lw0) / (f1 - f0)

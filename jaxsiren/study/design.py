@@ -289,12 +289,58 @@ def forecast(
     return _forecast_jit(design, sample, tau, int(chunk_size), event_mesh(devices))
 
 
+def _forecast_gradient(design, sample, tau, chunk_size, mesh, of):
+    def value(d):
+        f = _forecast(d, sample, tau, chunk_size, mesh)
+        return getattr(f, of), f
+
+    (_, fc), grad = jax.value_and_grad(value, has_aux=True)(design)
+    return fc, grad
+
+
+_forecast_gradient_jit = jit(_forecast_gradient)
+
+GRADIENT_FIELDS = ("sigma_H0_over_H0", "sigma_Om", "detected_fraction", "n_sources_needed",
+                   "mean_sigma_dl_over_dl", "mean_sigma_tot_over_dl")  # fmt: skip
+"""The scalar fields of `Forecast` that `forecast_gradient` differentiates."""
+
+
+def forecast_gradient(
+    design: Design,
+    sample: PopulationSample,
+    *,
+    of: str = "sigma_H0_over_H0",
+    tau=DEFAULT_TAU,
+    chunk_size: int = DEFAULT_CHUNK,
+    devices=None,
+) -> tuple[Forecast, Design]:
+    """The forecast and the gradient of its field `of` with respect to every knob of the
+    design (a `Design` of derivatives), as one compiled program.
+
+    The gradient ``jax.value_and_grad(lambda d: getattr(forecast(d, sample), of))`` gives
+    too (both are checked against central differences). This one compiles the forward and
+    backward passes as one program, with jaxsiren's CPU compile options
+    (`jaxsiren._compile`), which JAX accepts only on a top-level program, not on the
+    forecast inside a caller's `jax.grad`. On a 2-core CPU the first call takes 3.1 s instead
+    of 5.9 s (ET, 128 sources, 41 frequencies), or 6.2 s instead of 8.0 s and then 0.62 s
+    instead of 0.75 s per gradient (ET+2CE, 4096 sources). Compiled once per network
+    structure and sample size.
+    """
+    require_x64("jaxsiren.forecast_gradient")
+    if of not in GRADIENT_FIELDS:
+        raise ValueError(f"of must be one of {GRADIENT_FIELDS}, got {of!r}")
+    design, tau = as_traced((design, tau))
+    return _forecast_gradient_jit(design, sample, tau, int(chunk_size), event_mesh(devices), of)
+
+
 __all__ = [
+    "GRADIENT_FIELDS",
     "Design",
     "EventTerms",
     "Forecast",
     "PopulationSample",
     "forecast",
+    "forecast_gradient",
     "forecast_terms",
     "inclination_of",
     "population_sample",

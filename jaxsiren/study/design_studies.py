@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from jaxsiren.study.config import preset
-from jaxsiren.study.design import DEFAULT_TAU, Design, forecast, population_sample
+from jaxsiren.study.design import DEFAULT_TAU, Design, forecast, forecast_gradient, population_sample
 from jaxsiren.study.optimise import optimise, parse_knobs, scan, sigma_v_for
 
 NETWORK_STUDY = (
@@ -94,9 +94,9 @@ def et_geometries(n_sources: int, seed: int = 0):
 def noise_importance(n_sources: int, seed: int = 0):
     cfg = preset("B")
     design, sample = Design.from_config(cfg), _sample(cfg, n_sources, seed)
-    value, grad = jax.value_and_grad(lambda d: forecast(d, sample).sigma_H0_over_H0)(design)
+    value, grad = forecast_gradient(design, sample)
     return {
-        "sigma_H0_over_H0": float(value),
+        "sigma_H0_over_H0": float(value.sigma_H0_over_H0),
         "dsigma_dln_a": {
             d.name: float(g.noise_scale) * float(d.noise_scale)
             for d, g in zip(design.network.detectors, grad.network.detectors, strict=True)

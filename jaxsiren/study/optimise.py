@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsiren._chunks import as_traced
+from jaxsiren._compile import jit
 from jaxsiren.study.design import Design, PopulationSample, forecast
 
 KINDS = {"gamma": "gamma", "lat": "latitude", "lon": "longitude", "noise": "noise_scale"}
@@ -114,34 +116,49 @@ def _wrap(x, knobs):
     )
 
 
+def _objective(u, args):
+    design, sample, knobs, tau = args
+    return forecast(with_values(design, knobs, _to_box(u, knobs)), sample, tau=tau).sigma_H0_over_H0
+
+
+@jit
+def _bfgs(u0, design, sample, knobs, tau, max_steps):
+    """One BFGS run from u0: (u at the end, its sigma(H0)/H0, steps, converged). Compiled as
+    one top-level program (jaxsiren's CPU options, `jaxsiren._compile`), shared by every
+    start and every call with the same network structure, knobs and sample size."""
+    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
+
+    solver = optx.BFGS(rtol=1e-6, atol=1e-9)
+    args = (design, sample, knobs, tau)
+    sol = optx.minimise(_objective, solver, u0, args, max_steps=max_steps, throw=False)
+    converged = sol.result == optx.RESULTS.successful
+    return sol.value, _objective(sol.value, args), sol.stats["num_steps"], converged
+
+
 def optimise(
     design: Design, sample: PopulationSample, knobs, *, n_starts: int = 3, max_steps: int = 60, tau=1.0
 ) -> dict:
     """Minimise sigma(H0)/H0 over `knobs` from `n_starts` starts (the current design and
     points spread over the box); returns every start's result and the best."""
-    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
-
-    def objective(u, _):
-        return forecast(with_values(design, knobs, _to_box(u, knobs)), sample, tau=tau).sigma_H0_over_H0
-
-    solver = optx.BFGS(rtol=1e-6, atol=1e-9)
+    knobs = tuple(knobs)
     x0 = np.array([float(k.get(design)) for k in knobs])
     starts = [x0] + [
         np.array([k.lo + (k.hi - k.lo) * f for k in knobs])
         for f in np.linspace(0.15, 0.85, max(n_starts - 1, 1))
     ][: n_starts - 1]
+    design, tau = as_traced((design, tau))
     runs = []
     for x_start in starts:
-        sol = optx.minimise(objective, solver, jnp.asarray(_from_box(x_start, knobs)), max_steps=max_steps,
-                            throw=False)  # fmt: skip
-        x = _wrap(np.asarray(_to_box(sol.value, knobs)), knobs)
+        u, value, steps, converged = _bfgs(jnp.asarray(_from_box(x_start, knobs)), design, sample, knobs, tau,
+                                           int(max_steps))  # fmt: skip
+        x = _wrap(np.asarray(_to_box(u, knobs)), knobs)
         runs.append(
             {
                 "start": x_start.tolist(),
                 "optimum": x.tolist(),
-                "sigma_H0_over_H0": float(objective(sol.value, None)),
-                "steps": int(sol.stats["num_steps"]),
-                "converged": bool(sol.result == optx.RESULTS.successful),
+                "sigma_H0_over_H0": float(value),
+                "steps": int(steps),
+                "converged": bool(converged),
             }
         )
     best = min(runs, key=lambda r: r["sigma_H0_over_H0"])
@@ -150,13 +167,43 @@ def optimise(
             "best": best, "initial_sigma_H0_over_H0": start_value}  # fmt: skip
 
 
+def _along(x, design, sample, knob, tau):
+    return forecast(with_values(design, (knob,), jnp.atleast_1d(x)), sample, tau=tau).sigma_H0_over_H0
+
+
+_value_and_slope = jit(jax.value_and_grad(_along))
+"""sigma(H0)/H0 and its derivative along one knob, one top-level program (see `_bfgs`)."""
+
+
 def scan(design: Design, sample: PopulationSample, knob: Knob, values, *, tau=1.0):
     """sigma(H0)/H0 and its derivative along one knob at `values` (the others as in `design`)."""
-    fn = jax.value_and_grad(
-        lambda x: forecast(with_values(design, (knob,), jnp.atleast_1d(x)), sample, tau=tau).sigma_H0_over_H0
-    )
-    out = [fn(jnp.asarray(float(v))) for v in values]
+    design, tau = as_traced((design, tau))
+    out = [_value_and_slope(jnp.asarray(float(v)), design, sample, knob, tau) for v in values]
     return np.array([float(a) for a, _ in out]), np.array([float(b) for _, b in out])
+
+
+def _at_sigma_v(sv, design, sample, tau):
+    return forecast(eqx.tree_at(lambda d: d.sigma_v, design, sv), sample, tau=tau).sigma_H0_over_H0
+
+
+@jit
+def _sigma_v_root(target, design, sample, tau, bounds):
+    """ln sigma_v where sigma(H0)/H0 = target, by bisection in [ln lo, ln hi] (one
+    top-level program, see `_bfgs`)."""
+    import optimistix as optx
+
+    log_lo, log_hi = (math.log(b) for b in bounds)
+    sol = optx.root_find(
+        lambda log_sv, _: _at_sigma_v(jnp.exp(log_sv), design, sample, tau) - target,
+        optx.Bisection(rtol=1e-6, atol=1e-6),
+        jnp.asarray(0.5 * (log_lo + log_hi)),
+        options={"lower": log_lo, "upper": log_hi},
+        throw=False,
+    )
+    return sol.value
+
+
+_sigma_v_value_and_slope = jit(jax.value_and_grad(_at_sigma_v))
 
 
 def sigma_v_for(
@@ -164,23 +211,13 @@ def sigma_v_for(
 ) -> dict:
     """The sigma_v at which sigma(H0)/H0 = `target` (optimistix bisection on ln sigma_v),
     with dsigma(H0)/dsigma_v there; NaN if the target is outside what the bounds reach."""
-    import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
-
-    def at(sv):
-        return forecast(eqx.tree_at(lambda d: d.sigma_v, design, sv), sample, tau=tau).sigma_H0_over_H0
-
-    lo, hi = (float(at(jnp.asarray(b))) for b in bounds)
+    design, tau = as_traced((design, tau))
+    bounds = (float(bounds[0]), float(bounds[1]))
+    lo, hi = (float(_at_sigma_v(jnp.asarray(b), design, sample, tau)) for b in bounds)
     if not (min(lo, hi) <= target <= max(lo, hi)):
         return {"target": target, "sigma_v": float("nan"), "reachable": [lo, hi]}
-    sol = optx.root_find(
-        lambda log_sv, _: at(jnp.exp(log_sv)) - target,
-        optx.Bisection(rtol=1e-6, atol=1e-6),
-        jnp.asarray(math.log(math.sqrt(bounds[0] * bounds[1]))),
-        options={"lower": math.log(bounds[0]), "upper": math.log(bounds[1])},
-        throw=False,
-    )
-    sv = float(jnp.exp(sol.value))
-    value, slope = jax.value_and_grad(at)(jnp.asarray(sv))
+    sv = float(jnp.exp(_sigma_v_root(jnp.asarray(float(target)), design, sample, tau, bounds)))
+    value, slope = _sigma_v_value_and_slope(jnp.asarray(sv), design, sample, tau)
     return {
         "target": target,
         "sigma_v": sv,
