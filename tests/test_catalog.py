@@ -177,7 +177,8 @@ def test_stream_refuses_other_settings(tmp_path, net_et):
 
 
 def test_batches_grow_with_the_detection_fraction():
-    from jaxsiren.sirens.catalog import DRAW_BLOCK, next_batch
+    from jaxsiren.sirens.catalog import next_batch
+    from jaxsiren.sirens.population import DRAW_BLOCK
 
     assert next_batch(100, 0, 0, 4096) == 256  # before any draw: as if all were detected
     assert next_batch(1000, 0, 0, 4096) == DRAW_BLOCK  # 1,250 needed: one whole block

@@ -134,13 +134,15 @@ def test_sampled_parameters(draws, cosmo):
 
 def test_determinism_independent_of_batching(draws, cosmo):
     pop, table, src = draws
-    # Chunks of SOURCE_CHUNK = 256 sources: a batch starting at 5120 (a multiple) is the
-    # same, to the last bit, as those sources inside the batch of 20,000.
-    idx = jnp.arange(5120, 5120 + 512)
-    part = population.draw_sources(jax.random.key(11), idx, table, pop, js.FaceOnPrior(0.05), cosmo)
-    whole = jax.tree.map(lambda x: x[5120 : 5120 + 512], src)
-    for a, b in zip(jax.tree.leaves(part), jax.tree.leaves(whole), strict=True):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # The batch of 20,000 ran as four blocks of DRAW_BLOCK = 4096 and fifteen of 256 (the
+    # last padded); these run as two and as two blocks of 256, the last padded. Each
+    # source is the same, to the last bit, whichever program and block computed it.
+    for lo, n in ((5120, 512), (1001, 300)):
+        idx = jnp.arange(lo, lo + n)
+        part = population.draw_sources(jax.random.key(11), idx, table, pop, js.FaceOnPrior(0.05), cosmo)
+        whole = jax.tree.map(lambda x, lo=lo, n=n: x[lo : lo + n], src)
+        for a, b in zip(jax.tree.leaves(part), jax.tree.leaves(whole), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_jet_prior_samples():

@@ -26,7 +26,14 @@ from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, 
 from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
-from jaxsiren.sirens.population import SOURCE_CHUNK, Population, Sources, draw_sources, redshift_table
+from jaxsiren.sirens.population import (
+    DRAW_BLOCK,
+    SOURCE_CHUNK,
+    Population,
+    Sources,
+    draw_sources,
+    redshift_table,
+)
 from jaxsiren.sirens.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
 
 # Column name (with unit) -> field of Catalog, in file order.
@@ -144,11 +151,6 @@ batches cut the per-batch overhead of the ~5x10^5 draws a 100-event catalog need
 (B-jet-gbm, warm: 2.9 s against 3.0 s at 4,096, drawn in `DRAW_BLOCK`s)."""
 
 
-DRAW_BLOCK = 4096
-"""Sources per call of the draw program: batches are one block of 256 or whole blocks of
-this, so every catalog uses two compiled draw programs (each ~1.5 s to compile)."""
-
-
 def next_batch(remaining: int, n_kept: int, drawn: int, largest: int) -> int:
     """How many sources to draw next for `remaining` more detections: 1.25 times what the
     detection fraction seen so far needs (taken as 1 before the first batch, and as at
@@ -163,12 +165,8 @@ def next_batch(remaining: int, n_kept: int, drawn: int, largest: int) -> int:
 
 
 def _draw_batch(key, idx: np.ndarray, table, population, inclination, cosmo) -> Sources:
-    """Sources number `idx`, drawn `DRAW_BLOCK` at a time (host arrays)."""
-    blocks = [
-        draw_sources(key, idx[lo : lo + DRAW_BLOCK], table, population, inclination, cosmo)
-        for lo in range(0, idx.size, DRAW_BLOCK)
-    ]
-    return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *blocks)
+    """Sources number `idx` (host arrays)."""
+    return jax.tree.map(np.asarray, draw_sources(key, idx, table, population, inclination, cosmo))
 
 
 def simulate_catalog(

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from jaxsiren._checks import check_range
+from jaxsiren._checks import check_range, is_concrete
 from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
 from jaxsiren._quadrature import gauss_legendre
@@ -217,23 +217,50 @@ class Sources(eqx.Module):
     forecast can redraw v for another prior width from the same sources."""
 
 
+DRAW_BLOCK = 4096
+"""Sources per call of the large draw program. A concrete batch is drawn as whole blocks of
+this and the rest in blocks of `SOURCE_CHUNK` (the last padded), so every batch size, from
+a catalog's, a rate estimate's or a forecast sample's, runs one of two compiled draw
+programs (each ~1.2 s to compile) instead of one per size."""
+
+
 def draw_sources(
     key: Array, index: Array, table: RedshiftTable, pop: Population, inclination: Prior, cosmo: Cosmology
 ) -> Sources:
     """Sources number `index` (int array) of the stream seeded by `key`.
 
     Each source has its own key ``fold_in(key, i)``, so the same seed gives the same
-    sources whatever the batch they are drawn in (bit for bit when batches start at
-    multiples of SOURCE_CHUNK and hold a multiple of it). Redshift by inverse CDF;
-    source-frame masses N(mass_mean, mass_std) each; isotropic sky; psi in (0, pi); t_c
-    over one sidereal day; phi_c in (0, 2 pi); v from `inclination.sample`.
+    sources whatever the batch they are drawn in (bit for bit: concrete batches run in
+    blocks of `DRAW_BLOCK` or `SOURCE_CHUNK`, whose programs compute each source alike).
+    Redshift by inverse CDF; source-frame masses N(mass_mean, mass_std) each; isotropic
+    sky; psi in (0, pi); t_c over one sidereal day; phi_c in (0, 2 pi); v from
+    `inclination.sample`.
     """
     # Two programs: everything but v (the same for every prior and population: the SFR is
     # in `table`, only the masses enter as numbers), then v from each source's own key by
     # the prior. A new prior or SFR model compiles only the small second one.
     masses = as_traced((pop.mass_mean, pop.mass_std))
-    src, keys_v = _draw_but_v(key, index, table, masses, as_traced(cosmo))
-    v = _draw_v(keys_v, as_traced(inclination))
+    shared = (table, masses, as_traced(cosmo))
+    inclination = as_traced(inclination)
+    if not is_concrete(index):  # inside a caller's trace: one program over the batch
+        return _draw(key, index, shared, inclination)
+    index = np.asarray(index)
+    n = index.shape[0]
+    if n == 0:
+        raise ValueError("index: no sources to draw (an empty batch)")
+    whole = n - n % DRAW_BLOCK
+    rest = np.concatenate([index[whole:], np.full(-(n - whole) % SOURCE_CHUNK, index[-1])])
+    blocks = [index[lo : lo + DRAW_BLOCK] for lo in range(0, whole, DRAW_BLOCK)]
+    blocks += [rest[lo : lo + SOURCE_CHUNK] for lo in range(0, rest.size, SOURCE_CHUNK)]
+    parts = [_draw(key, jnp.asarray(b), shared, inclination) for b in blocks]
+    if len(parts) == 1:
+        return jax.tree.map(lambda x: x[:n], parts[0])
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *parts)
+
+
+def _draw(key, index, shared, inclination) -> Sources:
+    src, keys_v = _draw_but_v(key, index, *shared)
+    v = _draw_v(keys_v, inclination)
     return Sources(params=dataclasses.replace(src.params, v=v), z=src.z, xi=src.xi)
 
 
