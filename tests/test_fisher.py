@@ -1,6 +1,7 @@
 import importlib
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -18,6 +19,9 @@ def event(**kw):
     return js.SourceParams(**{**base, **kw})
 
 
+_pattern = eqx.filter_jit(js.antenna_pattern)  # one program per detector, not ~40 eager operations
+
+
 def v1_v2(v, fp, fc):
     q2 = (1 + v**2) ** 2 * fp**2 + 4 * v**2 * fc**2
     return (2 * v * (1 + v**2) * fp**2 + 4 * v * fc**2) / q2, 2 * (1 - v**2) * fp * fc / q2
@@ -33,9 +37,9 @@ def test_log_derivatives_match_the_paper(det):
     def h(theta):
         return js.strain(fisher.with_parameters(ev, wrt, theta), det, f)
 
-    jac = jax.jacfwd(h)(fisher.parameter_values(ev, wrt))
-    dlnh = jac / h(fisher.parameter_values(ev, wrt))[:, None]
-    fp, fc = js.antenna_pattern(det, ev.theta, ev.phi, ev.psi, ev.tc - js.time_to_merger(ev.mc, f))
+    x = fisher.parameter_values(ev, wrt)
+    dlnh = jax.jit(lambda x: jax.jacfwd(h)(x) / h(x)[:, None])(x)  # one program, not ~300 eager ones
+    fp, fc = _pattern(det, ev.theta, ev.phi, ev.psi, ev.tc - js.time_to_merger(ev.mc, f))
     v1, v2 = v1_v2(ev.v, fp, fc)
     np.testing.assert_allclose(dlnh[:, 0], -1 / ev.dl, rtol=1e-12)
     np.testing.assert_allclose(dlnh[:, 1].real, v1, rtol=1e-10)
@@ -65,9 +69,10 @@ def test_dl_v_block_against_the_paper_integrals():
         fim = np.asarray(fisher.fisher_matrix(ev, net))
         curve = det.noise
         f, wf = knot_gauss_legendre(curve, max(1.0, curve.f_min), float(js.f_lso(ev)))
-        h = np.asarray(js.strain(ev, det, jnp.asarray(f)))
+        h = np.asarray(jax.jit(js.strain)(ev, det, jnp.asarray(f)))
         s = np.exp(np.interp(np.log(f), curve.log_f, curve.log_psd))
-        fp, fc = js.antenna_pattern(det, ev.theta, ev.phi, ev.psi, ev.tc - js.time_to_merger(ev.mc, f))
+        t = ev.tc - np.asarray(js.time_to_merger(ev.mc, f))
+        fp, fc = _pattern(det, ev.theta, ev.phi, ev.psi, t)
         v1, v2 = v1_v2(ev.v, np.asarray(fp), np.asarray(fc))
         w = 4 * np.abs(h) ** 2 / s * wf
         rho2 = w.sum()
@@ -137,6 +142,7 @@ def test_full_fisher_against_finite_differences(full_fisher):
     # (~1e4 rad at 10 Hz) by ~1e-4 rad.
     steps = jnp.array([1e-7, 1e-6, 1e-8 * float(ev.mc), 1e-8, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6 * float(ev.dl)])
 
+    @jax.jit  # one program for the 18 evaluations, not ~4,000 eager operations each
     def strains(x):
         return network_module.whitened_strain(fisher.with_parameters(ev, wrt, x), net).reshape(-1)
 

@@ -1,5 +1,6 @@
 """The full Fisher marginalised onto (d_L, v): Schur complement with nuisance priors (issue 11 part 2)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -53,6 +54,7 @@ def test_marginal_sigma_dl_against_finite_differences(loud):
     x0 = fisher.parameter_values(ev, WRT)
     steps = jnp.array([1e-7, 1e-6, 1e-8 * float(ev.mc), 1e-8, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6 * float(ev.dl)])
 
+    @jax.jit  # one program for the 18 evaluations, not ~4,000 eager operations each
     def strains(x):
         return js.whitened_strain(fisher.with_parameters(ev, WRT, x), net).reshape(-1)
 

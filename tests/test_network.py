@@ -12,6 +12,7 @@ import pytest
 from scipy import integrate
 
 import jaxsiren as js
+from jaxsiren._chunks import as_traced
 from jaxsiren.constants import MPC_S, MSUN_S, SIDEREAL_DAY_S
 
 network_module = importlib.import_module("jaxsiren.gw.network")
@@ -171,15 +172,21 @@ def test_stacked_detectors_equal_one_by_one(net_etce, cosmo):
         v=0.7,
         tc=5000.0,
     )
+    # Compiled (one program per variant and noise curve), not ~160 eager operations.
+    strains = eqx.filter_jit(network_module.whitened_strain)
+
+    @eqx.filter_jit
+    def reference(one, det, grid):
+        f = jnp.exp(grid.u_nodes)
+        omega = psd.product_weights(grid, jnp.log(network_module.f_lso(one)))
+        return 2.0 * f ** (7 / 6) * jnp.sqrt(omega) * waveform.strain(one, det, f)
+
     for i in range(3):
         one = jax.tree.map(lambda x, i=i: jnp.broadcast_to(x, z.shape)[i], ev)
-        hws = [network_module.whitened_strain(one, net_etce, vmap_detectors=b) for b in (False, True)]
-        f_up = network_module.f_lso(one)
+        hws = [strains(one, net_etce, vmap_detectors=b) for b in (False, True)]
         for (k, det), hw in itertools.product(enumerate(net_etce.detectors), hws):
             grid = psd.product_grid(det.noise, np.log(net_etce.f_lower), np.log(4096.0), net_etce.n_freq)
-            f = np.exp(grid.u_nodes)
-            omega = psd.product_weights(grid, jnp.log(f_up))
-            ref = 2.0 * f ** (7 / 6) * jnp.sqrt(omega) * waveform.strain(one, det, f)
+            ref = reference(one, as_traced(det), grid)  # the angles as inputs: one program per curve
             scale = float(jnp.max(jnp.abs(ref)))
             np.testing.assert_allclose(jnp.abs(hw[k]), jnp.abs(ref), rtol=0, atol=1e-13 * scale)
             np.testing.assert_allclose(hw[k], ref, rtol=0, atol=1e-7 * scale)
@@ -203,7 +210,7 @@ def test_f_low_is_a_differentiable_lower_limit(cosmo):
     def rho_of(f_low):
         return js.snr(ev, eqx.tree_at(lambda n: n.f_low, base, f_low))
 
-    grad = float(jax.grad(rho_of)(5.0))
+    grad = float(jax.jit(jax.grad(rho_of))(5.0))  # one program, not ~100 eager operations
     # h = 1e-4 Hz: inside one grid cell (the weights are smooth there), round-off
     # eps rho / h ~ 1e-10 against a derivative ~1e-2.
     fd = (float(rho_of(5.0 + 1e-4)) - float(rho_of(5.0 - 1e-4))) / 2e-4
