@@ -41,6 +41,17 @@ def pytest_configure(config):
     os.environ["JAXSIREN_CACHE_DIR"] = folder  # workers and subprocesses start after this
 
 
+SLOWEST_FIRST = ("test_cli.py", "test_scale.py")
+"""Files whose tests start fresh Python processes (a reproduce run, a killed and resumed
+one; four devices, two processes): ~110 s of the suite's ~380 s. Under ``-n 2 --dist
+loadfile`` they go first, to different workers, and the rest fill in behind them
+(otherwise xdist orders files by their number of tests, which put these last)."""
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: item.path.name not in SLOWEST_FIRST)  # stable: the rest keep their order
+
+
 def pytest_unconfigure(config):
     folder = config.stash.get(_CACHE_KEY, None)
     if folder:

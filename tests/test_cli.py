@@ -34,7 +34,7 @@ def _comparable(path):
 
 def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
     """reproduce --fast end to end; then a second run, SIGKILLed (no cleanup runs) once its
-    catalogs are stored, resumed with --resume: it must reuse the stored stages, never a
+    first catalog is stored, resumed with --resume: it must reuse the stored stages, never a
     partial file, and end with the uninterrupted run's results.json.
 
     The runs share the CLI's compilation cache (this test run's folder, conftest.py): the
@@ -47,10 +47,10 @@ def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
         [*cmd, "--out", str(part)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
     deadline = time.monotonic() + 600
-    while not (part / "stages" / "catalog_D-jet.pkl").exists():  # the last catalog
+    while not (part / "stages" / "catalog_A.pkl").exists():  # its first stored unit
         assert victim.poll() is None and time.monotonic() < deadline, "the run ended before its catalogs"
-        time.sleep(0.1)
-    time.sleep(0.5)
+        time.sleep(0.05)
+    time.sleep(0.2)  # killed while it makes the next catalogs
     os.kill(victim.pid, signal.SIGKILL)
     assert victim.wait() == -signal.SIGKILL
     assert not (part / "results.json").exists()
@@ -58,7 +58,7 @@ def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
     assert cli.main(args) == 0
     assert _comparable(part / "results.json") == _comparable(out / "results.json")
     resumed = json.loads((part / "results.json").read_text())["resumed_units"]
-    assert {"catalog_A", "catalog_D-jet"} <= set(resumed)
+    assert "catalog_A" in resumed and "lcdm_A" not in resumed  # kept what was stored, made the rest
     assert json.loads((out / "results.json").read_text())["resumed_units"] == []
     report = (out / "REPORT.md").read_text()
     # Every file the report names exists.

@@ -19,11 +19,11 @@ SHARDED = textwrap.dedent(
     """
     import jax
     jax.config.update("jax_enable_x64", True)
-    import equinox as eqx, numpy as np
+    import numpy as np
     import jaxsiren as js
     from jaxsiren.study.assemble import cosmology_of, population_of, priors_of
     from jaxsiren.study.config import preset
-    from jaxsiren.study.design import Design, forecast, population_sample
+    from jaxsiren.study.design import Design, forecast_gradient, population_sample
 
     assert len(jax.devices()) == 4, jax.devices()
     cfg = preset("D")  # ET: three detectors compile faster than ET+CE's five
@@ -50,11 +50,11 @@ SHARDED = textwrap.dedent(
 
     design = Design.from_config(cfg, n_freq=41)
     sample = population_sample(cfg, jax.random.key(1), 64)
-    def sigma_h0(sv, devices):
-        d = eqx.tree_at(lambda x: x.sigma_v, design, sv)
-        return forecast(d, sample, devices=devices).sigma_H0_over_H0
-    value_grad = {d: jax.value_and_grad(sigma_h0)(0.05, d) for d in (1, None)}
-    value_grad = {d: np.array(vg).reshape(1, 2) for d, vg in value_grad.items()}
+    def sigma_h0(devices):  # the forecast and its gradient (every knob), sharded both ways
+        fc, grad = forecast_gradient(design, sample, devices=devices)
+        leaves = [np.ravel(np.asarray(x, dtype=float)) for x in jax.tree.leaves(grad)]
+        return np.concatenate([[float(fc.sigma_H0_over_H0)], *leaves]).reshape(1, -1)
+    value_grad = {d: sigma_h0(d) for d in (1, None)}
     print(json.dumps({
         "catalog_equal": cat_equal,
         "snr": rel(snr4, snr1), "fisher": rel(fim4, fim1), "sigma": rel(err4.sigma, err1.sigma),
