@@ -43,7 +43,7 @@ def pytest_configure(config):
 
 SLOWEST_FIRST = ("test_cli.py", "test_scale.py")
 """Files whose tests start fresh Python processes (a reproduce run, a killed and resumed
-one; four devices, two processes): ~110 s of the suite's ~380 s. Under ``-n 2 --dist
+one; four devices, two processes): ~140 s of the ~410 s the two workers spend. Under ``-n 2 --dist
 loadfile`` they go first, to different workers, and the rest fill in behind them
 (otherwise xdist orders files by their number of tests, which put these last)."""
 
