@@ -157,21 +157,21 @@ def _simpson_unit(n: int) -> tuple[np.ndarray, np.ndarray]:
     return s, w
 
 
-def detector_grid(net: Network, k: int, f_upper):
-    """Frequencies f [Hz] and whitening weights sqrt(4 w/(a^2 S_n)) of detector k (a its noise_scale).
+def _unit_grid(net: Network, k: int, f_upper):
+    """Frequencies f [Hz] and whitening weights sqrt(4 w/S_n) of detector k at noise_scale 1.
 
-    Then sum |h(f) * weight|^2 over the nodes is (h|h) up to f_upper.
+    Then sum |h(f) * weight / a|^2 over the nodes is (h|h) up to f_upper for a detector of
+    noise_scale a. With the product rule they depend on the noise curve alone, so the
+    detectors of one curve share them.
     """
-    det = net.detectors[k]
     if net.grids is not None:
-        grid = jax.tree.map(lambda x: x[net.grid_of[k]], net.grids)
-        f, root = _product_root(grid, net.f_low, f_upper)
-        return f, root / det.noise_scale
-    lo = jnp.maximum(jnp.log(net.f_low), det.noise.log_f[0])
-    width = jnp.maximum(jnp.minimum(jnp.log(f_upper), det.noise.log_f[-1]) - lo, 0.0)
+        return _product_root(jax.tree.map(lambda x: x[net.grid_of[k]], net.grids), net.f_low, f_upper)
+    noise = net.detectors[k].noise
+    lo = jnp.maximum(jnp.log(net.f_low), noise.log_f[0])
+    width = jnp.maximum(jnp.minimum(jnp.log(f_upper), noise.log_f[-1]) - lo, 0.0)
     s, w = _simpson_unit(net.n_freq)
     f = jnp.exp(lo + width * s)
-    return f, 2.0 * jnp.sqrt(f * width * w) * inverse_asd(det.noise, f) / det.noise_scale
+    return f, 2.0 * jnp.sqrt(f * width * w) * inverse_asd(noise, f)
 
 
 def _product_root(grid: ProductGrid, f_low, f_upper):
@@ -220,24 +220,18 @@ def whitened_strain(
     """
     f_up = jax.lax.stop_gradient(f_lso(ev))
     strain_of = strain if phase else strain_envelope
-    if net.grids is None:
+    if net.grids is None or not vmap_detectors:
+        # Detectors of one noise curve share its product-rule nodes and weights: each
+        # distinct grid is computed once per event (its weights are ~70% of a detector's
+        # traced program), not once per detector.
+        grids = {}
         rows = []
         for k, det in enumerate(net.detectors):
-            f, weight = detector_grid(net, k, f_up)
-            rows.append(weight * strain_of(ev, det, f, earth_rotation))
-        return jnp.stack(rows)
-    if not vmap_detectors:
-        # Detectors of one noise curve share its nodes and weights: each distinct grid is
-        # computed once (its weights are ~70% of a detector's traced program), not once
-        # per detector; the same operations, so the same numbers.
-        roots = {}
-        rows = []
-        for k, det in enumerate(net.detectors):
-            g = net.grid_of[k]
-            if g not in roots:
-                roots[g] = _product_root(jax.tree.map(lambda x, g=g: x[g], net.grids), net.f_low, f_up)
-            f, root = roots[g]
-            rows.append(root / det.noise_scale * strain_of(ev, det, f, earth_rotation))
+            key = k if net.grids is None else net.grid_of[k]
+            if key not in grids:
+                grids[key] = _unit_grid(net, k, f_up)
+            f, weight = grids[key]
+            rows.append(weight / det.noise_scale * strain_of(ev, det, f, earth_rotation))
         return jnp.stack(rows)
     first = net.detectors[0]
 
