@@ -5,6 +5,7 @@ folder of this run (removed at the end), never the user's ~/.cache, so a run her
 cold run CI makes and leaves nothing behind.
 """
 
+import contextlib
 import os
 import shutil
 import tempfile
@@ -16,6 +17,27 @@ jax.config.update("jax_enable_x64", True)
 import pytest
 
 import jaxsiren as js
+
+COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+"""JAX's monitoring event recorded once per XLA executable built (a cache hit records none)."""
+_COMPILES: list[str] = []
+jax.monitoring.register_event_duration_secs_listener(
+    lambda event, secs, **kw: _COMPILES.append(event) if event == COMPILE_EVENT else None
+)
+
+
+@pytest.fixture(scope="session")
+def count_compiles():
+    """``with count_compiles() as n: ...`` then ``n[0]``: executables compiled inside."""
+
+    @contextlib.contextmanager
+    def counting():
+        start = len(_COMPILES)
+        box = []
+        yield box
+        box.append(len(_COMPILES) - start)
+
+    return counting
 
 
 @pytest.fixture(scope="session")

@@ -1,12 +1,10 @@
 """One compiled program per network structure: new batch sizes and new values of continuous
 parameters (a detector's angle, a prior's sigma_v) reuse it (issue 14).
 
-Compilations are counted from JAX's own monitoring events ("backend compile" is recorded
-once per XLA executable built), so eager helper ops that compile behind the scenes count
-too. Inputs are numpy arrays, sliced on the host, so the test itself compiles nothing.
+Compilations are counted by the `count_compiles` fixture (conftest.py), so eager helper
+ops that compile behind the scenes count too. Inputs are numpy arrays, sliced on the
+host, so the test itself compiles nothing.
 """
-
-import contextlib
 
 import equinox as eqx
 import jax
@@ -15,20 +13,6 @@ import pytest
 
 import jaxsiren as js
 from jaxsiren._chunks import as_traced
-
-COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
-_EVENTS: list[str] = []
-jax.monitoring.register_event_duration_secs_listener(
-    lambda event, secs, **kw: _EVENTS.append(event) if event == COMPILE_EVENT else None
-)
-
-
-@contextlib.contextmanager
-def count_compiles():
-    start = len(_EVENTS)
-    box = []
-    yield box
-    box.append(len(_EVENTS) - start)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +43,7 @@ def net_et_small():
     return js.network("ET", n_freq=41)
 
 
-def test_one_compile_for_every_batch_size(pool, net_et_small):
+def test_one_compile_for_every_batch_size(pool, net_et_small, count_compiles):
     js.fisher_matrix(take(pool, 0, 1000), net_et_small)  # compile both chunk programs
     js.snr(take(pool, 0, 1000), net_et_small)
     with count_compiles() as n:
@@ -74,7 +58,7 @@ def test_one_compile_for_every_batch_size(pool, net_et_small):
     np.testing.assert_array_equal(rho[1000], rho[2000][:1000])
 
 
-def test_one_compile_for_detector_angles_and_sigma_v(pool, net_et_small):
+def test_one_compile_for_detector_angles_and_sigma_v(pool, net_et_small, count_compiles):
     ev = take(pool, 0, 500)
     fim = js.fisher_matrix(ev, net_et_small)
     js.snr(ev, net_et_small)  # compiled here, so the test does not depend on the order it runs in
@@ -97,7 +81,7 @@ def test_one_compile_for_detector_angles_and_sigma_v(pool, net_et_small):
     assert errs[0].mean() > errs[1].mean() > errs[2].mean()
 
 
-def test_small_batches_share_a_few_programs(pool, net_et_small):
+def test_small_batches_share_a_few_programs(pool, net_et_small, count_compiles):
     # Below chunk_size the chunk is the next power of two (>= 8): sizes 9..16 share one.
     js.snr(take(pool, 0, 9), net_et_small)
     with count_compiles() as n:

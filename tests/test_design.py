@@ -95,14 +95,18 @@ def test_gradient_against_central_differences(name, cosmo):
     assert all(float(g(grad)) != 0.0 for lab, g in _leaves(design) if lab.startswith("gamma"))
 
 
-def test_gradient_of_another_field(cosmo):
+def test_gradient_of_another_field(count_compiles):
     # forecast_gradient(of=...) differentiates any scalar field: d sigma(Om) against central
     # differences on the ET gradient test's design and sample (same step and tolerance
     # argument as there; sigma(Om) ~ 0.1, so round-off eps f / h ~ 1e-12).
     cfg = js.preset("C").replace(n_events=500)
     design = eqx.tree_at(lambda d: d.network.f_low, js.Design.from_config(cfg, **GRID), 2.0)
     sample = js.population_sample(cfg, jax.random.key(3), 128)
-    fc, grad = js.forecast_gradient(design, sample, of="sigma_Om")
+    _, grad_h0 = js.forecast_gradient(design, sample)  # compiled by the ET test, if it ran
+    with count_compiles() as n:  # the field is an input of the program, not part of it
+        fc, grad = js.forecast_gradient(design, sample, of="sigma_Om")
+    assert n[0] == 0
+    assert float(grad.sigma_v) != float(grad_h0.sigma_v)
     fn = lambda d: js.forecast(d, sample).sigma_Om  # noqa: E731
     assert float(fc.sigma_Om) == pytest.approx(float(fn(design)), rel=1e-12)
     for get in (lambda d: d.sigma_v, lambda d: d.snr_threshold, lambda d: d.network.detectors[0].gamma):

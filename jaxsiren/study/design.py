@@ -289,20 +289,25 @@ def forecast(
     return _forecast_jit(design, sample, tau, int(chunk_size), event_mesh(devices))
 
 
-def _forecast_gradient(design, sample, tau, chunk_size, mesh, of):
+GRADIENT_FIELDS = ("sigma_H0_over_H0", "sigma_Om", "detected_fraction", "n_sources_needed",
+                   "mean_sigma_dl_over_dl", "mean_sigma_tot_over_dl")  # fmt: skip
+"""The scalar fields of `Forecast` that `forecast_gradient` differentiates."""
+
+
+def _forecast_gradient(design, sample, tau, chunk_size, mesh, chosen):
+    # `chosen` (bool, one per GRADIENT_FIELDS) is an input, not a static choice: every field
+    # shares one program. The unchosen fields get a zero cotangent through `where` (no
+    # 0 * inf, even where a field is infinite), so the gradient is that of the chosen one.
     def value(d):
         f = _forecast(d, sample, tau, chunk_size, mesh)
-        return getattr(f, of), f
+        fields = jnp.stack([getattr(f, name) for name in GRADIENT_FIELDS])
+        return jnp.sum(jnp.where(chosen, fields, 0.0)), f
 
     (_, fc), grad = jax.value_and_grad(value, has_aux=True)(design)
     return fc, grad
 
 
 _forecast_gradient_jit = jit(_forecast_gradient)
-
-GRADIENT_FIELDS = ("sigma_H0_over_H0", "sigma_Om", "detected_fraction", "n_sources_needed",
-                   "mean_sigma_dl_over_dl", "mean_sigma_tot_over_dl")  # fmt: skip
-"""The scalar fields of `Forecast` that `forecast_gradient` differentiates."""
 
 
 def forecast_gradient(
@@ -324,13 +329,14 @@ def forecast_gradient(
     forecast inside a caller's `jax.grad`. On a 2-core CPU the first call takes 3.1 s instead
     of 5.9 s (ET, 128 sources, 41 frequencies), or 6.2 s instead of 8.0 s and then 0.62 s
     instead of 0.75 s per gradient (ET+2CE, 4096 sources). Compiled once per network
-    structure and sample size.
+    structure and sample size, whichever field `of` names.
     """
     require_x64("jaxsiren.forecast_gradient")
     if of not in GRADIENT_FIELDS:
         raise ValueError(f"of must be one of {GRADIENT_FIELDS}, got {of!r}")
     design, tau = as_traced((design, tau))
-    return _forecast_gradient_jit(design, sample, tau, int(chunk_size), event_mesh(devices), of)
+    chosen = np.array([name == of for name in GRADIENT_FIELDS])
+    return _forecast_gradient_jit(design, sample, tau, int(chunk_size), event_mesh(devices), chosen)
 
 
 __all__ = [
