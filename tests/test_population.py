@@ -134,9 +134,9 @@ def test_sampled_parameters(draws, cosmo):
 
 def test_determinism_independent_of_batching(draws, cosmo):
     pop, table, src = draws
-    # The batch of 20,000 ran as four blocks of DRAW_BLOCK = 4096 and fifteen of 256 (the
-    # last padded); these run as two and as two blocks of 256, the last padded. Each
-    # source is the same, to the last bit, whichever program and block computed it.
+    # The batch of 20,000 ran as five blocks of DRAW_BLOCK = 4096 (the last padded); these
+    # run as one padded block each, so every source sits at another place in its block and
+    # in its chunk of 256. Each is the same, to the last bit, wherever it was computed.
     for lo, n in ((5120, 512), (1001, 300)):
         idx = jnp.arange(lo, lo + n)
         part = population.draw_sources(jax.random.key(11), idx, table, pop, js.FaceOnPrior(0.05), cosmo)

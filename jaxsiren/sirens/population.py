@@ -218,10 +218,11 @@ class Sources(eqx.Module):
 
 
 DRAW_BLOCK = 4096
-"""Sources per call of the large draw program. A concrete batch is drawn as whole blocks of
-this and the rest in blocks of `SOURCE_CHUNK` (the last padded), so every batch size, from
-a catalog's, a rate estimate's or a forecast sample's, runs one of two compiled draw
-programs (each ~1.2 s to compile) instead of one per size."""
+"""Sources per call of the draw program. A concrete batch is drawn in blocks of this, the last
+padded, so every batch size (a catalog's, a rate estimate's, a forecast sample's) runs one
+compiled draw program (~1.2 s to compile) instead of one per size. A lone block costs ~8 ms
+on a 2-core CPU, ~6 ms more than 256 sources would, far less than a second program's
+compile; blocks of 256 throughout would cost 3x the time per source in dispatch."""
 
 
 def draw_sources(
@@ -231,7 +232,8 @@ def draw_sources(
 
     Each source has its own key ``fold_in(key, i)``, so the same seed gives the same
     sources whatever the batch they are drawn in (bit for bit: concrete batches run in
-    blocks of `DRAW_BLOCK` or `SOURCE_CHUNK`, whose programs compute each source alike).
+    blocks of `DRAW_BLOCK`, whose program computes each source alike, in chunks of
+    `SOURCE_CHUNK`).
     Redshift by inverse CDF; source-frame masses N(mass_mean, mass_std) each; isotropic
     sky; psi in (0, pi); t_c over one sidereal day; phi_c in (0, 2 pi); v from
     `inclination.sample`.
@@ -248,10 +250,8 @@ def draw_sources(
     n = index.shape[0]
     if n == 0:
         raise ValueError("index: no sources to draw (an empty batch)")
-    whole = n - n % DRAW_BLOCK
-    rest = np.concatenate([index[whole:], np.full(-(n - whole) % SOURCE_CHUNK, index[-1])])
-    blocks = [index[lo : lo + DRAW_BLOCK] for lo in range(0, whole, DRAW_BLOCK)]
-    blocks += [rest[lo : lo + SOURCE_CHUNK] for lo in range(0, rest.size, SOURCE_CHUNK)]
+    padded = np.concatenate([index, np.full(-n % DRAW_BLOCK, index[-1])])
+    blocks = [padded[lo : lo + DRAW_BLOCK] for lo in range(0, padded.size, DRAW_BLOCK)]
     parts = [_draw(key, jnp.asarray(b), shared, inclination) for b in blocks]
     if len(parts) == 1:
         return jax.tree.map(lambda x: x[:n], parts[0])
