@@ -244,7 +244,7 @@ def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma):
     return jnp.where(inside, -0.5 * jnp.sum(r**2), -jnp.inf)
 
 
-@functools.partial(jax.jit, static_argnames=("names", "n_chains", "n_warmup", "n_samples", "vectorized"))
+@jit  # with the CPU options: 2.9 -> 2.1 s to compile, 0.80 -> 0.58 s to run (fast run's sizes)
 def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_warmup, n_samples, vectorized):
     import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
 
@@ -286,7 +286,7 @@ def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_war
     return pos, div, x_map
 
 
-@jax.jit
+@jit
 def _diagnostics(pos):
     """(R-hat, ESS) of chains (n_chains, n_samples, k): one program, not ~60 eager ones."""
     blackjax = _blackjax()
@@ -326,7 +326,7 @@ def sample_posterior(
     bounds_arr = jnp.asarray([box[n] for n in names], dtype=float)
     pos, div, x_map = _run_nuts(
         key,
-        cosmo,
+        as_traced(cosmo),
         bounds_arr,
         distance_model(z),
         jnp.asarray(d_obs, dtype=float),
