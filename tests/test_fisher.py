@@ -1,13 +1,13 @@
 import importlib
 import math
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxsiren as js
+from jaxsiren._compile import jit
 from jaxsiren.constants import SIDEREAL_DAY_S
 
 fisher = importlib.import_module("jaxsiren.gw.fisher")
@@ -19,7 +19,7 @@ def event(**kw):
     return js.SourceParams(**{**base, **kw})
 
 
-_pattern = eqx.filter_jit(js.antenna_pattern)  # one program per detector, not ~40 eager operations
+_pattern = jit(js.antenna_pattern)  # one program per detector, not ~40 eager operations
 
 
 def v1_v2(v, fp, fc):
@@ -38,7 +38,7 @@ def test_log_derivatives_match_the_paper(det):
         return js.strain(fisher.with_parameters(ev, wrt, theta), det, f)
 
     x = fisher.parameter_values(ev, wrt)
-    dlnh = jax.jit(lambda x: jax.jacfwd(h)(x) / h(x)[:, None])(x)  # one program, not ~300 eager ones
+    dlnh = jit(lambda x: jax.jacfwd(h)(x) / h(x)[:, None])(x)  # one program, not ~300 eager ones
     fp, fc = _pattern(det, ev.theta, ev.phi, ev.psi, ev.tc - js.time_to_merger(ev.mc, f))
     v1, v2 = v1_v2(ev.v, fp, fc)
     np.testing.assert_allclose(dlnh[:, 0], -1 / ev.dl, rtol=1e-12)
@@ -69,7 +69,7 @@ def test_dl_v_block_against_the_paper_integrals():
         fim = np.asarray(fisher.fisher_matrix(ev, net))
         curve = det.noise
         f, wf = knot_gauss_legendre(curve, max(1.0, curve.f_min), float(js.f_lso(ev)))
-        h = np.asarray(jax.jit(js.strain)(ev, det, jnp.asarray(f)))
+        h = np.asarray(jit(js.strain)(ev, det, jnp.asarray(f)))
         s = np.exp(np.interp(np.log(f), curve.log_f, curve.log_psd))
         t = ev.tc - np.asarray(js.time_to_merger(ev.mc, f))
         fp, fc = _pattern(det, ev.theta, ev.phi, ev.psi, t)
@@ -105,7 +105,7 @@ def test_phase_free_fisher_is_the_full_strain_fisher(net_etce):
     for wrt in (("dl", "v"), ("ln_dl", "iota")):
         assert not fisher.needs_phase(wrt)
 
-        @jax.jit
+        @jit
         def phased(ev, wrt=wrt):
             def strains(x):
                 moved = fisher.with_parameters(ev, wrt, x)
@@ -142,7 +142,7 @@ def test_full_fisher_against_finite_differences(full_fisher):
     # (~1e4 rad at 10 Hz) by ~1e-4 rad.
     steps = jnp.array([1e-7, 1e-6, 1e-8 * float(ev.mc), 1e-8, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6 * float(ev.dl)])
 
-    @jax.jit  # one program for the 18 evaluations, not ~4,000 eager operations each
+    @jit  # one program for the 18 evaluations, not ~4,000 eager operations each
     def strains(x):
         return network_module.whitened_strain(fisher.with_parameters(ev, wrt, x), net).reshape(-1)
 

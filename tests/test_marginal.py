@@ -1,11 +1,11 @@
 """The full Fisher marginalised onto (d_L, v): Schur complement with nuisance priors (issue 11 part 2)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxsiren as js
+from jaxsiren._compile import jit
 from jaxsiren.gw import fisher
 
 WRT = js.PARAMETER_NAMES  # tc, phic, mc, eta, theta, phi, psi, v, dl
@@ -54,7 +54,7 @@ def test_marginal_sigma_dl_against_finite_differences(loud):
     x0 = fisher.parameter_values(ev, WRT)
     steps = jnp.array([1e-7, 1e-6, 1e-8 * float(ev.mc), 1e-8, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6 * float(ev.dl)])
 
-    @jax.jit  # one program for the 18 evaluations, not ~4,000 eager operations each
+    @jit  # one program for the 18 evaluations, not ~4,000 eager operations each
     def strains(x):
         return js.whitened_strain(fisher.with_parameters(ev, WRT, x), net).reshape(-1)
 

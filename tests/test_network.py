@@ -13,6 +13,7 @@ from scipy import integrate
 
 import jaxsiren as js
 from jaxsiren._chunks import as_traced
+from jaxsiren._compile import jit
 from jaxsiren.constants import MPC_S, MSUN_S, SIDEREAL_DAY_S
 
 network_module = importlib.import_module("jaxsiren.gw.network")
@@ -173,7 +174,7 @@ def test_stacked_detectors_equal_one_by_one(net_etce, cosmo):
         tc=5000.0,
     )
     # Compiled (one program per variant and noise curve), not ~160 eager operations.
-    strains = eqx.filter_jit(network_module.whitened_strain)
+    strains = jit(network_module.whitened_strain)
 
     @eqx.filter_jit
     def reference(one, det, grid):
@@ -210,7 +211,7 @@ def test_f_low_is_a_differentiable_lower_limit(cosmo):
     def rho_of(f_low):
         return js.snr(ev, eqx.tree_at(lambda n: n.f_low, base, f_low))
 
-    grad = float(jax.jit(jax.grad(rho_of))(5.0))  # one program, not ~100 eager operations
+    grad = float(jit(jax.grad(rho_of))(np.asarray(5.0)))  # one program, not ~100 eager operations
     # h = 1e-4 Hz: inside one grid cell (the weights are smooth there), round-off
     # eps rho / h ~ 1e-10 against a derivative ~1e-2.
     fd = (float(rho_of(5.0 + 1e-4)) - float(rho_of(5.0 - 1e-4))) / 2e-4

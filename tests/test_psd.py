@@ -5,6 +5,7 @@ import pytest
 from scipy import integrate
 
 import jaxsiren as js
+from jaxsiren._compile import jit
 from jaxsiren.gw.psd import (
     inverse_asd,
     log_psd,
@@ -116,7 +117,7 @@ def test_weights_are_nonnegative(name, n):
     # Negative weights would make sqrt(weight) h undefined; steep panels fall back to linear.
     grid = product_grid(js.noise_curve(name), 0.0, np.log(4096.0), n)
     cuts = jnp.linspace(np.log(3.0), np.log(5000.0), 400)
-    ws = jax.jit(jax.vmap(lambda u: product_weights(grid, u)))(cuts)
+    ws = jit(jax.vmap(lambda u: product_weights(grid, u)))(cuts)
     assert float(ws.min()) >= 0.0
 
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import jaxsiren as js
+from jaxsiren._compile import jit
 from jaxsiren.constants import MPC_S, MSUN_S, R_EARTH_S
 from jaxsiren.gw.waveform import amplitude
 
@@ -112,7 +113,7 @@ def test_vmap_and_jit_match_eager():
             ]
         )
     )
-    batched = jax.jit(jax.vmap(lambda e: js.strain(e, det, f)))(evs)
+    batched = jit(jax.vmap(lambda e: js.strain(e, det, f)))(evs)
     for i in range(4):
         one = js.strain(jax.tree.map(lambda x, i=i: x[i], evs), det, f)
         # Phases reach 2 pi f tc ~ 5e8 rad here, whose float64 spacing is 6e-8 rad.
