@@ -241,6 +241,8 @@ def cmd_design(args, say):
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"output directory {out} is a file")
     design = dz.Design.from_config(cfg)
+    # Knobs are checked before anything is computed: a misspelt one costs no forecast.
+    knobs = optimise.parse_knobs(design, args.free, box_deg=args.box_deg) if args.free else ()
     sample = dz.population_sample(cfg, jax.random.key(cfg.seed), int(args.n_sources))
     res = {"configuration": cfg.to_dict(), "n_sources": int(args.n_sources), "tau": dz.DEFAULT_TAU}
     base = dz.forecast(design, sample)
@@ -253,8 +255,7 @@ def cmd_design(args, say):
         "",
     ]
     figures = []
-    if args.free:
-        knobs = optimise.parse_knobs(design, args.free, box_deg=args.box_deg)
+    if knobs:
         opt = optimise.optimise(design, sample, knobs, n_starts=args.starts)
         res["optimum"] = opt
         best = opt["best"]

@@ -18,7 +18,7 @@ import numpy as np
 
 from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
-from jaxsiren.study.design import Design, PopulationSample, forecast
+from jaxsiren.study.design import Design, PopulationSample, forecast, forecast_gradient
 
 KINDS = {"gamma": "gamma", "lat": "latitude", "lon": "longitude", "noise": "noise_scale"}
 GLOBAL = {"sigma_v": "sigma_v", "sigma_iota": "sigma_iota", "threshold": "snr_threshold"}
@@ -167,19 +167,18 @@ def optimise(
             "best": best, "initial_sigma_H0_over_H0": start_value}  # fmt: skip
 
 
-def _along(x, design, sample, knob, tau):
-    return forecast(with_values(design, (knob,), jnp.atleast_1d(x)), sample, tau=tau).sigma_H0_over_H0
-
-
-_value_and_slope = jit(jax.value_and_grad(_along))
-"""sigma(H0)/H0 and its derivative along one knob, one top-level program (see `_bfgs`)."""
-
-
 def scan(design: Design, sample: PopulationSample, knob: Knob, values, *, tau=1.0):
-    """sigma(H0)/H0 and its derivative along one knob at `values` (the others as in `design`)."""
-    design, tau = as_traced((design, tau))
-    out = [_value_and_slope(jnp.asarray(float(v)), design, sample, knob, tau) for v in values]
-    return np.array([float(a) for a, _ in out]), np.array([float(b) for _, b in out])
+    """sigma(H0)/H0 and its derivative along one knob at `values` (the others as in `design`).
+
+    The derivative is the knob's entry of `forecast_gradient` (reverse mode: the whole
+    gradient costs one backward pass, as one entry would), so a scan runs the one program
+    every gradient of this network and sample size shares, not a program of its own."""
+    values_out, slopes = [], []
+    for v in values:
+        fc, grad = forecast_gradient(with_values(design, (knob,), np.array([float(v)])), sample, tau=tau)
+        values_out.append(float(fc.sigma_H0_over_H0))
+        slopes.append(float(knob.get(grad)))
+    return np.array(values_out), np.array(slopes)
 
 
 def _at_sigma_v(sv, design, sample, tau):
@@ -203,9 +202,6 @@ def _sigma_v_root(target, design, sample, tau, bounds):
     return sol.value
 
 
-_sigma_v_value_and_slope = jit(jax.value_and_grad(_at_sigma_v))
-
-
 def sigma_v_for(
     design: Design, sample: PopulationSample, target: float, *, tau=1.0, bounds=(1e-4, 0.5)
 ) -> dict:
@@ -217,11 +213,11 @@ def sigma_v_for(
     if not (min(lo, hi) <= target <= max(lo, hi)):
         return {"target": target, "sigma_v": float("nan"), "reachable": [lo, hi]}
     sv = float(jnp.exp(_sigma_v_root(jnp.asarray(float(target)), design, sample, tau, bounds)))
-    value, slope = _sigma_v_value_and_slope(jnp.asarray(sv), design, sample, tau)
+    fc, grad = forecast_gradient(eqx.tree_at(lambda d: d.sigma_v, design, np.asarray(sv)), sample, tau=tau)
     return {
         "target": target,
         "sigma_v": sv,
-        "sigma_H0_over_H0": float(value),
-        "dsigma_dsigma_v": float(slope),
+        "sigma_H0_over_H0": float(fc.sigma_H0_over_H0),
+        "dsigma_dsigma_v": float(grad.sigma_v),
         "reachable": [lo, hi],
     }
