@@ -93,16 +93,14 @@ def _free_port() -> int:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="gloo CPU collectives are built for Linux")
-def test_two_processes_give_one_processes_catalog_and_sigma_h0(tmp_path):
+def test_two_processes_give_one_processes_catalog_and_sigma_h0(tmp_path, capsys):
+    from jaxsiren import cli
+
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    cmd = ["jaxsiren", "--no-compile-cache"]
     sim = ["simulate", "D", "--events", "30", "--json"]
-    one = tmp_path / "one.csv"
-    single = subprocess.Popen(
-        [*cmd, *sim, "--out", str(one)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
-    )
     port = _free_port()
-    dist = [*cmd, "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
+    dist = ["jaxsiren", "--no-compile-cache", "--distributed", "--coordinator", f"127.0.0.1:{port}",
+            "--num-processes", "2"]  # fmt: skip
     out = tmp_path / "two.csv"
     procs = [
         subprocess.Popen(
@@ -114,16 +112,18 @@ def test_two_processes_give_one_processes_catalog_and_sigma_h0(tmp_path):
         )
         for i in (1, 0)
     ]
-    procs.append(single)
     try:
+        # The one-process reference runs here, in this test's process, meanwhile.
+        one = tmp_path / "one.csv"
+        assert cli.main(["--no-compile-cache", *sim, "--out", str(one)]) == 0
+        single = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         results = [p.communicate(timeout=420) for p in procs]
     finally:
         for p in procs:
             p.kill()
     for p, (_, err) in zip(procs, results, strict=True):
         assert p.returncode == 0, err[-3000:]
-    worker, leader, alone = ([ln for ln in r[0].splitlines() if not ln.startswith("[Gloo]")] for r in results)
-    single = json.loads(alone[-1])
+    worker, leader = ([ln for ln in r[0].splitlines() if not ln.startswith("[Gloo]")] for r in results)
     assert worker == []  # only process 0 prints ...
     two = json.loads(leader[-1])
     # ... and writes: the two-process catalog is the one-process file, byte for byte.
