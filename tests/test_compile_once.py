@@ -90,24 +90,30 @@ def test_small_batches_share_a_few_programs(pool, net_et_small, count_compiles):
     assert n[0] == 0
 
 
-def test_cpu_compiler_options_change_no_number(pool, net_et_small):
+def test_cpu_compiler_options_change_no_number(pool, net_et_small, count_compiles):
     # jaxsiren compiles its programs with per-program CPU options (jaxsiren._compile): a
     # compile-time choice of XLA's code generator, which must not change a single bit of
     # the result against the same program compiled with XLA's defaults.
     import importlib
 
     compile_module = importlib.import_module("jaxsiren._compile")
+    chunks_module = importlib.import_module("jaxsiren._chunks")
     network_module = importlib.import_module("jaxsiren.gw.network")
     fisher_module = importlib.import_module("jaxsiren.gw.fisher")
     if jax.default_backend() == "cpu":
         assert compile_module.compiler_options() == compile_module.CPU_COMPILER_OPTIONS
-    ev = take(pool, 0, 16)
+    # A full chunk: the library's own executables (those `snr` and `fisher_matrix` run, so
+    # reading them back compiles nothing), against the programs compiled with XLA's defaults.
+    ev = take(pool, 0, chunks_module.DEFAULT_CHUNK)
+    js.snr(ev, net_et_small), js.fisher_matrix(ev, net_et_small)
     for program, shared in (
         (network_module._snr_chunk, (net_et_small, True)),
-        (fisher_module._fisher_chunk, (net_et_small, ("dl", "v", "psi"), True)),
+        (fisher_module._fisher_chunk, (net_et_small, fisher_module.PAPER_PARAMETERS, True)),
     ):
         shared = as_traced(shared)
-        ours = compile_module.jit(program)(ev, shared)
+        with count_compiles() as n:
+            ours = chunks_module._jitted(program)(ev, shared)
+        assert n[0] == 0
         plain = eqx.filter_jit(program)(ev, shared)
         np.testing.assert_array_equal(np.asarray(ours), np.asarray(plain))
 
