@@ -138,10 +138,25 @@ def test_kde_credible_regions_hold_their_mass():
 
 
 def test_unconverged_chains_are_flagged():
-    z, d, s = synthetic(20)
+    # Four chains, each a stationary AR(1) series (correlation 0.5) about its own value,
+    # the values 2 sigma apart: chains that never met, R-hat ~2.3. The same series about
+    # one value mix: R-hat 1.003 (seeds 0-4: <= 1.007). Shape (4, 800, 2), as the NUTS runs
+    # above, whose diagnostics program this shares.
+    rng = np.random.default_rng(0)
+    noise = rng.normal(size=(4, 800, 2))
+    ar = np.zeros_like(noise)
+    for t in range(1, 800):
+        ar[:, t] = 0.5 * ar[:, t - 1] + np.sqrt(1 - 0.5**2) * noise[:, t]
+    centre, scale = np.array([67.8, 0.308]), np.array([1.0, 0.01])
+    apart = centre + scale * (ar + 2.0 * np.arange(4)[:, None, None])
     with pytest.warns(RuntimeWarning, match="did not converge"):
-        post = inference.sample_posterior(jax.random.key(0), TRUE, z, d, s, n_warmup=3, n_samples=20)
-    assert not post.converged
+        post = inference.Posterior.from_chains(("H0", "Om"), apart, 0, centre)
+    assert not post.converged and np.all(post.rhat > 1.5)
+    mixed = inference.Posterior.from_chains(("H0", "Om"), centre + scale * ar, 0, centre)
+    assert mixed.converged and np.all(mixed.rhat < 1.01)
+    np.testing.assert_allclose(mixed.std, scale, rtol=0.1)  # ~1,070 effective draws: ~2% error
+    with pytest.raises(ValueError, match="n_chains >= 2"):
+        inference.Posterior.from_chains(("H0", "Om"), apart[:1], 0, centre)
 
 
 def test_kde_equals_scipy_gaussian_kde():

@@ -154,6 +154,41 @@ class Posterior(eqx.Module):
     converged: bool
     """False if any R-hat exceeds RHAT_MAX: then the summaries must not be reported."""
 
+    @classmethod
+    def from_chains(cls, names, samples, divergences, map_estimate, *, stacklevel: int = 1) -> "Posterior":
+        """Summaries of chains (n_chains, n_samples, k), whoever drew them: R-hat and ESS
+        (blackjax), mean, std and the 68% interval of the pooled draws. Warns and sets
+        ``converged=False`` if any R-hat > RHAT_MAX (the warning points `stacklevel`
+        frames above the caller)."""
+        names = tuple(names)
+        samples = np.asarray(samples, dtype=float)
+        if samples.ndim != 3 or samples.shape[0] < 2 or samples.shape[2] != len(names):
+            raise ValueError(
+                f"samples must be (n_chains >= 2, n_samples, {len(names)}), got shape {samples.shape}"
+            )
+        rhat, ess = (np.asarray(x) for x in _diagnostics(jnp.asarray(samples)))
+        flat = samples.reshape(-1, len(names))
+        converged = bool(np.all(rhat <= RHAT_MAX))
+        if not converged:
+            warnings.warn(
+                f"NUTS did not converge: R-hat {dict(zip(names, np.round(rhat, 4), strict=True))} > "
+                f"{RHAT_MAX}; do not report these summaries (Posterior.converged is False)",
+                RuntimeWarning,
+                stacklevel=stacklevel + 1,
+            )
+        return cls(
+            names=names,
+            samples=samples,
+            mean=flat.mean(0),
+            std=flat.std(0),
+            interval68=np.percentile(flat, [16, 84], axis=0).T,
+            rhat=rhat,
+            ess=ess,
+            divergences=int(np.sum(divergences)),
+            map_estimate=np.asarray(map_estimate),
+            converged=converged,
+        )
+
     def to_arviz_dict(self) -> dict:
         """{"posterior": {name: (chain, draw)}} as accepted by ``arviz.from_dict``."""
         return {"posterior": {n: self.samples[..., i] for i, n in enumerate(self.names)}}
@@ -337,28 +372,7 @@ def sample_posterior(
         n_samples=int(n_samples),
         vectorized=chain_method == "vectorized",
     )
-    rhat, ess = (np.asarray(x) for x in _diagnostics(pos))
-    flat = np.asarray(pos).reshape(-1, len(names))
-    converged = bool(np.all(rhat <= RHAT_MAX))
-    if not converged:
-        warnings.warn(
-            f"NUTS did not converge: R-hat {dict(zip(names, np.round(rhat, 4), strict=True))} > {RHAT_MAX}; "
-            "do not report these summaries (Posterior.converged is False)",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-    return Posterior(
-        names=names,
-        samples=np.asarray(pos),
-        mean=flat.mean(0),
-        std=flat.std(0),
-        interval68=np.percentile(flat, [16, 84], axis=0).T,
-        rhat=rhat,
-        ess=ess,
-        divergences=int(np.sum(div)),
-        map_estimate=np.asarray(x_map),
-        converged=converged,
-    )
+    return Posterior.from_chains(names, pos, div, x_map, stacklevel=2)
 
 
 # --- Data from a catalog --------------------------------------------------------------------
