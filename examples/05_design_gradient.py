@@ -24,7 +24,7 @@ args = parser.parse_args()
 cfg = js.preset("B")  # or js.load_configuration("mine.toml")
 grid = {"n_freq": 41} if args.small else {}
 design = js.Design.from_config(cfg, **grid)
-sample = js.population_sample(cfg, jax.random.key(0), 512 if args.small else 8192)
+sample = js.population_sample(cfg, jax.random.key(0), 128 if args.small else 8192)
 
 # The forecast and d sigma(H0)/H0 / d(every knob) in one compiled program; the same
 # numbers as jax.value_and_grad(lambda d: js.forecast(d, sample).sigma_H0_over_H0)(design).
