@@ -19,6 +19,7 @@ process 0 prints and writes files.
 """
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -458,20 +459,42 @@ def compile_cache_dir() -> Path:
     return base / "jaxsiren" / "jax"
 
 
-def enable_compile_cache(path: Path | None = None) -> Path:
-    """Turn on JAX's persistent compilation cache for this process (an entry point's
+_CACHE_OPTIONS = (
+    "jax_compilation_cache_dir",
+    "jax_persistent_cache_min_compile_time_secs",
+    "jax_persistent_cache_min_entry_size_bytes",
+)
+
+
+@contextlib.contextmanager
+def compile_cache(path: Path | None = None):
+    """JAX's persistent compilation cache, on while the block runs (an entry point's
     choice: the library itself never changes global JAX state). Every program is stored,
     however small: a run makes hundreds of 20-50 ms programs (eager array operations,
     blackjax and optimistix internals), and reading one back takes a few ms, which cut
-    a warm `reproduce --fast` from 52 s to 43 s."""
+    a warm `reproduce --fast` from 52 s to 43 s.
+
+    On exit the options are restored and JAX's cache state is reset, so a Python caller of
+    `main` (a notebook, a test) gets its process back as it was: its later programs are not
+    written to the cache (computing a program's cache key and storing it cost time). JAX
+    decides once per process whether the cache is on, at its first compile; the reset on
+    entry makes it decide again, so the cache works in a process that compiled before."""
     import jax
+    from jax.experimental.compilation_cache import compilation_cache
 
     path = compile_cache_dir() if path is None else Path(path)
     path.mkdir(parents=True, exist_ok=True)
+    before = {name: getattr(jax.config, name) for name in _CACHE_OPTIONS}
+    compilation_cache.reset_cache()
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return path
+    try:
+        yield path
+    finally:
+        for name, value in before.items():
+            jax.config.update(name, value)
+        compilation_cache.reset_cache()
 
 
 def start_distributed(coordinator: str | None, num_processes: int | None, process_id: int | None) -> None:
@@ -512,26 +535,27 @@ def main(argv=None) -> int:
             return 2
     if jax.process_index() != 0:
         args.quiet = True  # one process speaks
-    if not args.no_compile_cache:
-        try:
-            enable_compile_cache()
-        except OSError:  # an unwritable cache folder costs speed, not correctness
-            pass
 
     def say(msg):
         if not args.quiet:
             print(msg)
 
-    try:
-        out = getattr(args, "out", None)
-        if args.command in ("gp", "plot") and out and Path(out).exists() and not Path(out).is_dir():
-            raise NotADirectoryError(f"output directory {out} is a file")
-        COMMANDS[args.command](args, say)
-    except (ValueError, OSError, RuntimeError, KeyError) as exc:
-        if args.debug:
-            raise
-        print(f"jaxsiren: error: {exc}", file=sys.stderr)
-        return 2
+    with contextlib.ExitStack() as scope:
+        if not args.no_compile_cache:
+            try:
+                scope.enter_context(compile_cache())
+            except OSError:  # an unwritable cache folder costs speed, not correctness
+                pass
+        try:
+            out = getattr(args, "out", None)
+            if args.command in ("gp", "plot") and out and Path(out).exists() and not Path(out).is_dir():
+                raise NotADirectoryError(f"output directory {out} is a file")
+            COMMANDS[args.command](args, say)
+        except (ValueError, OSError, RuntimeError, KeyError) as exc:
+            if args.debug:
+                raise
+            print(f"jaxsiren: error: {exc}", file=sys.stderr)
+            return 2
     return 0
 
 

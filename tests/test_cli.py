@@ -101,6 +101,20 @@ def test_stage_commands(small_catalog, tmp_path, capsys):
     assert "H(z) to 10%" in capsys.readouterr().out
 
 
+def test_main_gives_the_process_back(tmp_path, monkeypatch):
+    # The CLI's compilation cache is on while a command runs and off again after it, so a
+    # Python caller's later programs are not written to it (nor slowed by its keys).
+    import jax
+
+    before = jax.config.jax_compilation_cache_dir
+    seen = []
+    record = lambda args, say: seen.append(jax.config.jax_compilation_cache_dir)  # noqa: E731
+    monkeypatch.setitem(cli.COMMANDS, "simulate", record)
+    assert cli.main(["--quiet", "simulate", "D", "--out", str(tmp_path / "D.csv")]) == 0
+    assert seen == [str(cli.compile_cache_dir())] != [before]
+    assert jax.config.jax_compilation_cache_dir == before
+
+
 def test_bad_input_is_one_line_and_exit_2(small_catalog, tmp_path, capsys):
     assert cli.main(["simulate", "E"]) == 2
     err = capsys.readouterr().err
