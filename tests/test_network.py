@@ -1,3 +1,4 @@
+import dataclasses
 import importlib
 import itertools
 import math
@@ -187,7 +188,8 @@ def test_stacked_detectors_equal_one_by_one(net_etce, cosmo):
         hws = [strains(one, net_etce, vmap_detectors=b) for b in (False, True)]
         for (k, det), hw in itertools.product(enumerate(net_etce.detectors), hws):
             grid = psd.product_grid(det.noise, np.log(net_etce.f_lower), np.log(4096.0), net_etce.n_freq)
-            ref = reference(one, as_traced(det), grid)  # the angles as inputs: one program per curve
+            # The angles as inputs and the (static) name dropped: one program per noise curve.
+            ref = reference(one, as_traced(dataclasses.replace(det, name="")), grid)
             scale = float(jnp.max(jnp.abs(ref)))
             np.testing.assert_allclose(jnp.abs(hw[k]), jnp.abs(ref), rtol=0, atol=1e-13 * scale)
             np.testing.assert_allclose(hw[k], ref, rtol=0, atol=1e-7 * scale)
