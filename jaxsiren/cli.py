@@ -459,13 +459,6 @@ def compile_cache_dir() -> Path:
     return base / "jaxsiren" / "jax"
 
 
-_CACHE_OPTIONS = (
-    "jax_compilation_cache_dir",
-    "jax_persistent_cache_min_compile_time_secs",
-    "jax_persistent_cache_min_entry_size_bytes",
-)
-
-
 @contextlib.contextmanager
 def compile_cache(path: Path | None = None):
     """JAX's persistent compilation cache, on while the block runs (an entry point's
@@ -484,11 +477,15 @@ def compile_cache(path: Path | None = None):
 
     path = compile_cache_dir() if path is None else Path(path)
     path.mkdir(parents=True, exist_ok=True)
-    before = {name: getattr(jax.config, name) for name in _CACHE_OPTIONS}
+    options = {
+        "jax_compilation_cache_dir": str(path),
+        "jax_persistent_cache_min_compile_time_secs": 0.0,
+        "jax_persistent_cache_min_entry_size_bytes": 0,
+    }
+    before = {name: getattr(jax.config, name) for name in options}
     compilation_cache.reset_cache()
-    jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    for name, value in options.items():
+        jax.config.update(name, value)
     try:
         yield path
     finally:

@@ -19,7 +19,7 @@ import pytest
 import jaxsiren as js
 
 COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
-"""JAX's monitoring event recorded once per XLA executable built (a cache hit records none)."""
+"""JAX's monitoring event recorded once per XLA executable its backend compiles."""
 _COMPILES: list[str] = []
 jax.monitoring.register_event_duration_secs_listener(
     lambda event, secs, **kw: _COMPILES.append(event) if event == COMPILE_EVENT else None
