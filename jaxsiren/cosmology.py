@@ -82,6 +82,7 @@ def hubble_time(cosmo: Cosmology) -> Float[Array, ""]:
     return HUBBLE_TIME_GYR_KM_S_MPC / jnp.asarray(cosmo.H0)
 
 
+@jax.jit
 def hubble_parameter(cosmo: Cosmology, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     """H(z) = H0 E(z) in km/s/Mpc."""
     return cosmo.H0 * cosmo.efunc(z)

@@ -92,11 +92,11 @@ class GPFit(eqx.Module):
     @property
     def amplitude(self) -> float:
         """sigma_f in data units."""
-        return float(jnp.exp(self.log_amp)) * self.scale
+        return float(np.exp(float(self.log_amp))) * self.scale
 
     @property
     def length_scale(self) -> float:
-        return float(jnp.exp(self.log_scale))
+        return float(np.exp(float(self.log_scale)))
 
 
 def _build(log_amp, log_scale, z, sigma, kernel, derivative, flags=None):
@@ -235,7 +235,7 @@ def _curvature_table(fit, z) -> tuple[np.ndarray, np.ndarray]:
     """(grid, |f''| on it) over the sirens' redshift range, for `_bin_bias`."""
     grid = np.linspace(float(np.min(z)), float(np.max(z)), CURVATURE_NODES)
     f2 = _curvature(fit.log_amp, fit.log_scale, fit.z, fit.y, fit.sigma, fit.is_derivative, fit.kernel,
-                    jnp.asarray(grid))  # fmt: skip
+                    grid)  # fmt: skip
     return grid, np.abs(np.asarray(f2))
 
 
@@ -289,15 +289,16 @@ def fit_gp(
         raise ValueError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    z, y, sigma = (jnp.asarray(a, dtype=float) for a in (z, y, sigma))
+    # The data are prepared on the host (numpy): only the training itself is compiled.
+    z, y, sigma = (np.asarray(a, dtype=float) for a in (z, y, sigma))
     if not (z.shape == y.shape == sigma.shape and z.ndim == 1 and z.size >= 3):
         raise ValueError(
             f"z, y and sigma must be 1-D of one length >= 3, got {z.shape}, {y.shape}, {sigma.shape}"
         )
-    if not bool(jnp.all(sigma > 0)):
+    if not np.all(sigma > 0):
         raise ValueError("sigma must be > 0 for every datum")
-    scale = float(jnp.max(jnp.abs(y)))
-    ys = (y if mean is None else y - mean(z)) / scale
+    scale = float(np.max(np.abs(y)))
+    ys = (y if mean is None else y - np.asarray(mean(z))) / scale
     ss = sigma / scale
     binned = method == "binned" or (method == "auto" and z.size > DENSE_MAX)
     if not binned:
@@ -309,7 +310,7 @@ def fit_gp(
     b = bin_sirens(z, ys, ss, n_bins)
 
     def train(bins):
-        return _fit(*(jnp.asarray(a) for a in _observations(bins)), scale, kernel, mean, n_starts, z.size)
+        return _fit(*(np.asarray(a) for a in _observations(bins)), scale, kernel, mean, n_starts, z.size)
 
     for _ in range(4):
         fit = train(b)
@@ -326,18 +327,15 @@ def fit_gp(
 
 def _fit(z, ys, ss, flags, scale, kernel, mean, n_starts, n_data) -> GPFit:
     """Train from `n_starts` starts on observations (values, and slopes where `flags`)."""
-    values = ys if flags is None else ys[~flags]
-    z_values = z if flags is None else z[~flags]
+    values = np.asarray(ys if flags is None else ys[~flags])
+    z_values = np.asarray(z if flags is None else z[~flags])
     guess = np.array(
-        [
-            np.log((float(values.max()) - float(values.min())) / 2),
-            np.log((float(z_values.max()) - float(z_values.min())) / 2),
-        ]
+        [np.log((values.max() - values.min()) / 2), np.log((z_values.max() - z_values.min()) / 2)]
     )
     factors = [(0.0, 0.0), (np.log(2.0), np.log(3.0)), (-np.log(2.0), -np.log(3.0)), (0.0, np.log(9.0))]
     rows = []
     for da, dl in (factors * (1 + n_starts // 4))[:n_starts]:
-        init = jnp.asarray(guess + np.array([da, dl]))
+        init = guess + np.array([da, dl])
         value, nll = _train(z, ys, ss, init, kernel, flags)
         rows.append([float(init[0]), float(init[1]), float(nll), float(value[0]), float(value[1])])
     rows = np.array(rows)
@@ -346,8 +344,10 @@ def _fit(z, ys, ss, flags, scale, kernel, mean, n_starts, n_data) -> GPFit:
         raise RuntimeError("GP training failed from every start (non-finite likelihood)")
     best = rows[np.nanargmin(np.where(ok, rows[:, 2], np.inf))]
     return GPFit(
-        z=z, y=ys, sigma=ss, scale=scale, log_amp=jnp.asarray(best[3]), log_scale=jnp.asarray(best[4]),
-        starts=rows[:, :3], kernel=kernel, mean=mean, is_derivative=flags, n_data=int(n_data),
+        z=jax.device_put(z), y=jax.device_put(ys), sigma=jax.device_put(ss), scale=scale,
+        log_amp=jax.device_put(best[3]), log_scale=jax.device_put(best[4]),
+        starts=rows[:, :3], kernel=kernel, mean=mean, n_data=int(n_data),
+        is_derivative=None if flags is None else jax.device_put(flags),
     )  # fmt: skip
 
 
@@ -378,9 +378,9 @@ class Reconstruction(eqx.Module):
 
 def reconstruct(fit: GPFit, z_grid, derivative: bool = True) -> Reconstruction:
     """Predict f (and f') on `z_grid` in the data's units, with the joint covariance."""
-    zg = jnp.asarray(z_grid, dtype=float)
+    zg = z_grid if isinstance(z_grid, jax.Array) else jax.device_put(np.asarray(z_grid, dtype=float))
     mu, cov = _predict(
-        fit.log_amp, fit.log_scale, fit.z, fit.sigma, fit.y, fit.is_derivative, zg, jnp.asarray(fit.scale),
+        fit.log_amp, fit.log_scale, fit.z, fit.sigma, fit.y, fit.is_derivative, zg, np.float64(fit.scale),
         fit.kernel, fit.mean, derivative,
     )  # fmt: skip
     m = zg.shape[0]

@@ -15,7 +15,6 @@ import json
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxsiren._checks import require_x64
@@ -256,16 +255,14 @@ def simulate_catalog(
     src = jax.tree.map(lambda *xs: np.concatenate(xs)[:n_events], *[k[1] for k in kept])
     rho = np.concatenate([k[2] for k in kept])[:n_events]
     n_drawn = int(index[-1]) + 1
-    params = jax.tree.map(jnp.asarray, src.params)
+    params = src.params  # host arrays: the batched entry points reshape them with numpy
     if nuisance_prior is None:
         fim = fisher_matrix(params, network, devices=devices)
     else:
         full = fisher_matrix(params, network, ALL_PARAMETERS, devices=devices)
         fim = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance_prior).fim
     err = distance_error(fim, params.dl, params.v, prior, method, devices=devices)
-    s_lens = lensing_error(src.z, params.dl)
-    s_tot = total_error(err.sigma, s_lens)
-    noise = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key_obs, i)))(jnp.asarray(index))
+    sigma_0, s_lens, s_tot, d_obs = _observe(key_obs, index, src.z, params.dl, np.asarray(err.sigma), rho)
     fim = np.asarray(fim)
     return Catalog(
         index=index,
@@ -280,10 +277,10 @@ def simulate_catalog(
         fisher_v_v=fim[:, 1, 1],
         sigma_inst=np.asarray(err.sigma),
         bias=np.asarray(err.bias),
-        sigma_0=np.asarray(sigma_dl_0(params.dl, rho)),
-        sigma_lens=np.asarray(s_lens),
-        sigma_tot=np.asarray(s_tot),
-        d_obs=np.asarray(params.dl + s_tot * noise),
+        sigma_0=sigma_0,
+        sigma_lens=s_lens,
+        sigma_tot=s_tot,
+        d_obs=d_obs,
         n_drawn=n_drawn,
         metadata={
             "format": FORMAT,
@@ -293,6 +290,35 @@ def simulate_catalog(
             **(metadata or {}),
         },
     )
+
+
+OBSERVE_BLOCK = 1024
+"""Events per call of the program that gives a catalog its errors and mock distances: any
+catalog size (padded to whole blocks) runs the one compiled program."""
+
+
+def _observe(key, index, z, dl, sigma_inst, rho) -> list[np.ndarray]:
+    """(2 d_L/rho, sigma_lens, sigma_tot, d_obs) [Mpc] of the events numbered `index`
+    (host arrays), with d_obs ~ N(d_L, sigma_tot) from each event's own key fold_in(key, i)."""
+    n = index.shape[0]
+    pad = -n % OBSERVE_BLOCK  # copies of the last event: a real one, so no NaN in the padding
+    cols = [
+        np.concatenate([np.asarray(c), np.repeat(np.asarray(c)[-1:], pad)])
+        for c in (index, z, dl, sigma_inst, rho)
+    ]
+    blocks = [
+        _observe_block(key, *(c[lo : lo + OBSERVE_BLOCK] for c in cols))
+        for lo in range(0, n + pad, OBSERVE_BLOCK)
+    ]
+    return [np.concatenate([np.asarray(b[k]) for b in blocks])[:n] for k in range(4)]
+
+
+@jit
+def _observe_block(key, index, z, dl, sigma_inst, rho):
+    s_lens = lensing_error(z, dl)
+    s_tot = total_error(sigma_inst, s_lens)
+    noise = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i)))(index)
+    return sigma_dl_0(dl, rho), s_lens, s_tot, dl + s_tot * noise
 
 
 def write_catalog(cat: Catalog, path: str | Path) -> Path:

@@ -9,7 +9,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array
 
 from jaxsiren.analysis.gp import (
     departure_redshift,
@@ -53,12 +52,12 @@ GW170817_Q = 0.85
 
 
 class SigmaVsV(eqx.Module):
-    """Result of `sigma_vs_v_study`."""
+    """Result of `sigma_vs_v_study` (host arrays)."""
 
-    v: Array
-    z: Array
-    sigma_v: Array
-    rel_error: Array
+    v: np.ndarray
+    z: np.ndarray
+    sigma_v: np.ndarray
+    rel_error: np.ndarray
     """Mean over (theta, phi, psi) of sigma_dL/d_L, shape (n_z, n_sigma_v, n_v)."""
     detector: str = eqx.field(static=True)
 
@@ -80,32 +79,34 @@ def sigma_vs_v_study(
     ("gaussian": Fisher plus prior, the paper's regime for this figure).
     """
     cosmo = cosmo if cosmo is not None else FlatLambdaCDM(H0=67.8, Om=0.308)
-    v = jnp.linspace(0.75, 1.0, 26) if v is None else jnp.asarray(v)
-    z = jnp.asarray(z, dtype=float)
+    # The events are host (numpy) arrays: the batched entry points take them as they are,
+    # so the study compiles the Fisher and error programs and no array operation of its own.
+    v = np.asarray(jnp.linspace(0.75, 1.0, 26) if v is None else v, dtype=float)
+    z = np.asarray(z, dtype=float)
     key_t, key_p, key_s = jax.random.split(jax.random.key(seed), 3)
-    theta = jnp.arccos(jax.random.uniform(key_t, (n_angles,), minval=-1.0, maxval=1.0))
-    phi = jax.random.uniform(key_p, (n_angles,), maxval=2 * jnp.pi)
-    psi = jax.random.uniform(key_s, (n_angles,), maxval=jnp.pi)
+    theta = np.asarray(jnp.arccos(jax.random.uniform(key_t, (n_angles,), minval=-1.0, maxval=1.0)))
+    phi = np.asarray(jax.random.uniform(key_p, (n_angles,), maxval=2 * np.pi))
+    psi = np.asarray(jax.random.uniform(key_s, (n_angles,), maxval=np.pi))
     eta = GW170817_Q / (1 + GW170817_Q) ** 2
     det = et_triangle()[0]
     net = network((det,))
+    shape = (v.size, n_angles)
     out = np.zeros((z.size, len(sigma_v), v.size))
     for i, zi in enumerate(z):
-        shape = (v.size, n_angles)
         ev = SourceParams(
-            mc=jnp.full(shape, GW170817_MC * (1 + zi)),
-            eta=jnp.full(shape, eta),
-            dl=jnp.full(shape, luminosity_distance(cosmo, zi)),
-            theta=jnp.broadcast_to(theta, shape),
-            phi=jnp.broadcast_to(phi, shape),
-            psi=jnp.broadcast_to(psi, shape),
-            v=jnp.broadcast_to(v[:, None], shape),
+            mc=np.full(shape, GW170817_MC * (1 + zi)),
+            eta=np.full(shape, eta),
+            dl=np.full(shape, luminosity_distance(cosmo, zi)),
+            theta=np.broadcast_to(theta, shape),
+            phi=np.broadcast_to(phi, shape),
+            psi=np.broadcast_to(psi, shape),
+            v=np.broadcast_to(v[:, None], shape),
         )
         fim = fisher_matrix(ev, net, earth_rotation=False)
         for j, s in enumerate(sigma_v):
             err = distance_error(fim, ev.dl, ev.v, FaceOnPrior(s), method=method)
-            out[i, j] = np.asarray(jnp.mean(err.sigma / ev.dl, axis=-1))
-    return SigmaVsV(v=v, z=z, sigma_v=jnp.asarray(sigma_v), rel_error=jnp.asarray(out), detector=det.name)
+            out[i, j] = np.mean(np.asarray(err.sigma) / ev.dl, axis=-1)
+    return SigmaVsV(v=v, z=z, sigma_v=np.asarray(sigma_v, dtype=float), rel_error=out, detector=det.name)
 
 
 # --- Catalogs from configurations (paper Secs. 2.4 and 3.1-3.2) ---------------------------
