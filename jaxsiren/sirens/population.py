@@ -149,6 +149,13 @@ def _time_table(cosmo: Cosmology):
 
 def merger_rate(cosmo: Cosmology, pop: Population, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     """Source-frame BNS merger rate R_m(z) in SFR units (P_d normalised on [t_min, t_H])."""
+    # One compiled program per SFR model and z shape (the floats are inputs).
+    z = z if isinstance(z, jax.Array) else np.asarray(z, dtype=float)
+    return _merger_rate(*as_traced((cosmo, pop)), z)
+
+
+@jit
+def _merger_rate(cosmo, pop, z):
     z = jnp.asarray(z, dtype=float)
     log_t_tab, lz_tab = _time_table(cosmo)
     t_z = cosmic_time(cosmo, z)
@@ -182,6 +189,7 @@ class RedshiftTable(eqx.Module):
     cdf: Array
 
 
+@jax.jit
 def table_from_density(z, density) -> tuple[RedshiftTable, Array]:
     """The normalised table of an unnormalised density on the grid `z` (trapezoid), and
     the normalisation (the trapezoid integral of `density`)."""

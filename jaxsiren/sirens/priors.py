@@ -19,6 +19,7 @@ d_L-v degeneracy near face-on. Two ways to turn this into an error on d_L:
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.scipy.special import log_ndtr
 from jax.scipy.stats import norm
 from jaxtyping import Array, ArrayLike, Float
@@ -160,21 +161,12 @@ class TabulatedPrior(Prior):
     @classmethod
     def from_density(cls, iota, density) -> "TabulatedPrior":
         """The prior of density p(iota) >= 0 (any normalisation) tabulated at nodes `iota`."""
-        iota = jnp.asarray(iota, dtype=float)
-        p = jnp.asarray(density, dtype=float)
+        iota, p = (x if isinstance(x, jax.Array) else np.asarray(x, dtype=float) for x in (iota, density))
         if iota.ndim != 1 or iota.shape != p.shape or iota.shape[0] < 3:
             raise ValueError("iota and density must be 1-d arrays of the same length (>= 3)")
         check_range("iota [rad]", iota, 0.0, jnp.pi / 2)
         check_range("density", p, 0.0, jnp.inf, hi_open=True)
-        cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (p[1:] + p[:-1]) * jnp.diff(iota))])
-        top = jnp.max(p)
-        hi = jnp.max(jnp.where(p > 1e-12 * top, iota, iota[0]))
-        return cls(
-            iota=iota,
-            log_density=jnp.log(jnp.maximum(p / top, 1e-300)),
-            cdf=cum / cum[-1],
-            iota_max=jnp.minimum(hi + (iota[1] - iota[0]), iota[-1]),
-        )
+        return cls(iota, *_tabulate(iota, p))
 
     def log_density_iota(self, iota, v_true):
         return jnp.interp(iota, self.iota, self.log_density)
@@ -186,6 +178,21 @@ class TabulatedPrior(Prior):
         # Inverse CDF at u = Phi(xi): a smooth function of xi (and of the table).
         u = norm.cdf(xi)
         return jnp.cos(jnp.interp(u, self.cdf, self.iota))
+
+
+@jax.jit
+def _tabulate(iota, p):
+    """(ln p normalised to its peak, CDF, iota_max) of `TabulatedPrior.from_density`: one
+    compiled program per table size (its array operations, run one by one on a concrete
+    table, would compile one program each)."""
+    cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (p[1:] + p[:-1]) * jnp.diff(iota))])
+    top = jnp.max(p)
+    hi = jnp.max(jnp.where(p > 1e-12 * top, iota, iota[0]))
+    return (
+        jnp.log(jnp.maximum(p / top, 1e-300)),
+        cum / cum[-1],
+        jnp.minimum(hi + (iota[1] - iota[0]), iota[-1]),
+    )
 
 
 class DistanceError(eqx.Module):
