@@ -51,6 +51,14 @@ def as_traced(tree):
     return jax.tree.map(leaf, tree)
 
 
+def as_input(x):
+    """`x` as an input of a compiled program: jax arrays (and tracers) as they are, anything
+    else as a float64 host array (a Python float would be a static value under
+    `eqx.filter_jit`, a program per value; ``jnp.asarray`` of a host array would compile a
+    copy per shape)."""
+    return x if isinstance(x, jax.Array) else np.asarray(x, dtype=float)
+
+
 DEFAULT_CHUNK = 256
 """Events per compiled chunk (peak memory ~ chunk * n_det * n_freq * k complex numbers)."""
 QUICK_BELOW = 64
@@ -175,14 +183,14 @@ def map_chunks(program, batch, shared, chunk_size: int, mesh: Mesh | None = None
     pad = n_chunks * chunk - n
     shared = as_traced(shared)
     if all_concrete((batch, shared)):
-        host = jax.tree.map(lambda x: _pad_to(np.asarray(x), n + pad, np), batch)
+        host = jax.tree.map(lambda x: pad_to(np.asarray(x), n + pad, np), batch)
         compiled = _jitted(program, chunk < QUICK_BELOW)
         outs = [
             compiled(jax.tree.map(lambda x, i=i: x[i * chunk : (i + 1) * chunk], host), shared)
             for i in range(n_chunks)
         ]
         return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs])[:n], *outs)
-    padded = jax.tree.map(lambda x: _pad_to(x, n + pad, jnp), batch)
+    padded = jax.tree.map(lambda x: pad_to(x, n + pad, jnp), batch)
     stacked = jax.tree.map(lambda x: x.reshape(n_chunks, chunk, *x.shape[1:]), padded)
     # Rematerialised: under grad only a chunk's inputs are kept, not its intermediates
     # (thousands of complex strain values per event), so memory stays bounded.
@@ -190,7 +198,7 @@ def map_chunks(program, batch, shared, chunk_size: int, mesh: Mesh | None = None
     return jax.tree.map(lambda x: x.reshape(n_chunks * chunk, *x.shape[2:])[:n], out)
 
 
-def _pad_to(x, total, xp):
+def pad_to(x, total, xp=np):
     """`x` padded along its first axis to `total` rows with copies of its last row (a real
     event, so no padded lane can produce NaN)."""
     n = x.shape[0]
@@ -207,7 +215,7 @@ def _map_chunks_sharded(program, batch, shared, chunk_size, mesh, n):
     if all_concrete((batch, shared)):
         # (device, chunk index, event in chunk, ...): step i computes chunk i of every device.
         host = jax.tree.map(
-            lambda x: _pad_to(np.asarray(x), total, np).reshape(n_dev, per_dev, chunk, *x.shape[1:]), batch
+            lambda x: pad_to(np.asarray(x), total, np).reshape(n_dev, per_dev, chunk, *x.shape[1:]), batch
         )
         sharding = NamedSharding(mesh, P(mesh.axis_names[0]))
         compiled = _sharded(program, mesh, False, quick=chunk < QUICK_BELOW)
@@ -223,7 +231,7 @@ def _map_chunks_sharded(program, batch, shared, chunk_size, mesh, n):
             *steps,
         )
         return jax.tree.map(lambda x: x.reshape(total, *x.shape[3:])[:n], out)
-    padded = jax.tree.map(lambda x: _pad_to(x, total, jnp), batch)
+    padded = jax.tree.map(lambda x: pad_to(x, total, jnp), batch)
     out = _sharded(program, mesh, True, chunk)(padded, shared)
     return jax.tree.map(lambda x: x[:n], out)
 

@@ -18,6 +18,7 @@ import jax
 import numpy as np
 
 from jaxsiren._checks import require_x64
+from jaxsiren._chunks import pad_to
 from jaxsiren._compile import jit
 from jaxsiren._io import atomic_write
 from jaxsiren.cosmology import Cosmology
@@ -301,14 +302,11 @@ def _observe(key, index, z, dl, sigma_inst, rho) -> list[np.ndarray]:
     """(2 d_L/rho, sigma_lens, sigma_tot, d_obs) [Mpc] of the events numbered `index`
     (host arrays), with d_obs ~ N(d_L, sigma_tot) from each event's own key fold_in(key, i)."""
     n = index.shape[0]
-    pad = -n % OBSERVE_BLOCK  # copies of the last event: a real one, so no NaN in the padding
-    cols = [
-        np.concatenate([np.asarray(c), np.repeat(np.asarray(c)[-1:], pad)])
-        for c in (index, z, dl, sigma_inst, rho)
-    ]
+    total = n + -n % OBSERVE_BLOCK  # padded with copies of the last event: no NaN there
+    cols = [pad_to(np.asarray(c), total) for c in (index, z, dl, sigma_inst, rho)]
     blocks = [
         _observe_block(key, *(c[lo : lo + OBSERVE_BLOCK] for c in cols))
-        for lo in range(0, n + pad, OBSERVE_BLOCK)
+        for lo in range(0, total, OBSERVE_BLOCK)
     ]
     return [np.concatenate([np.asarray(b[k]) for b in blocks])[:n] for k in range(4)]
 

@@ -23,12 +23,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import jax.scipy.special
-import numpy as np
 from jax.scipy.stats import norm
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
-from jaxsiren._chunks import as_traced
+from jaxsiren._chunks import as_input, as_traced
 from jaxsiren._compile import jit
 from jaxsiren._quadrature import gauss_legendre
 
@@ -223,16 +222,10 @@ def _log_band_integral(jet, lo_kev, hi_kev, e_peak_kev, moment):
     return jax.scipy.special.logsumexp(per_node - jnp.exp(u) * softness, axis=-1)
 
 
-def _as_input(x):
-    """`x` as a compiled program's input: jax arrays (and tracers) as they are, the rest as
-    float64 host arrays (a Python float would be a static value: a program per value)."""
-    return x if isinstance(x, jax.Array) else np.asarray(x, dtype=float)
-
-
 def log_band_fraction(jet: Jet, inst: Instrument, z, log_e_peak_kev):
     """ln of the observed band flux per unit bolometric energy flux (photons/erg or 1)."""
     # One compiled program per (jet, instrument) kind and shapes; their floats are inputs.
-    return _log_band_fraction(*as_traced((jet, inst)), _as_input(z), _as_input(log_e_peak_kev))
+    return _log_band_fraction(*as_traced((jet, inst)), as_input(z), as_input(log_e_peak_kev))
 
 
 @jit
@@ -290,7 +283,7 @@ def detection_probability(
     the instrument's sky fraction times duty cycle.
     """
     jet, inst, tau = as_traced((jet, inst, tau))
-    return _detection_probability(jet, inst, *(_as_input(x) for x in (z, dl_mpc, v)), tau, in_view)
+    return _detection_probability(jet, inst, *(as_input(x) for x in (z, dl_mpc, v)), tau, in_view)
 
 
 @jit

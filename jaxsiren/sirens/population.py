@@ -18,7 +18,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range, is_concrete
-from jaxsiren._chunks import as_traced
+from jaxsiren._chunks import as_input, as_traced
 from jaxsiren._compile import jit
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.constants import SIDEREAL_DAY_S
@@ -150,8 +150,7 @@ def _time_table(cosmo: Cosmology):
 def merger_rate(cosmo: Cosmology, pop: Population, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
     """Source-frame BNS merger rate R_m(z) in SFR units (P_d normalised on [t_min, t_H])."""
     # One compiled program per SFR model and z shape (the floats are inputs).
-    z = z if isinstance(z, jax.Array) else np.asarray(z, dtype=float)
-    return _merger_rate(*as_traced((cosmo, pop)), z)
+    return _merger_rate(*as_traced((cosmo, pop)), as_input(z))
 
 
 @jit

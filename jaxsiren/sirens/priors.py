@@ -19,13 +19,12 @@ d_L-v degeneracy near face-on. Two ways to turn this into an error on d_L:
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.scipy.special import log_ndtr
 from jax.scipy.stats import norm
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
-from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
+from jaxsiren._chunks import DEFAULT_CHUNK, as_input, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren._quadrature import gauss_legendre
 
 # Physical range of v used by the posterior (the paper's positive-v convention).
@@ -161,7 +160,7 @@ class TabulatedPrior(Prior):
     @classmethod
     def from_density(cls, iota, density) -> "TabulatedPrior":
         """The prior of density p(iota) >= 0 (any normalisation) tabulated at nodes `iota`."""
-        iota, p = (x if isinstance(x, jax.Array) else np.asarray(x, dtype=float) for x in (iota, density))
+        iota, p = as_input(iota), as_input(density)
         if iota.ndim != 1 or iota.shape != p.shape or iota.shape[0] < 3:
             raise ValueError("iota and density must be 1-d arrays of the same length (>= 3)")
         check_range("iota [rad]", iota, 0.0, jnp.pi / 2)
