@@ -65,3 +65,28 @@ def jit(fun=None, *, quick: bool = False, **jit_kwargs):
         return versions[key](*args, **kwargs)
 
     return call
+
+
+def jit_when_concrete(fun):
+    """`fun` compiled as one program when it is called on values, and `fun` itself inside
+    a caller's trace.
+
+    A user's eager call (an antenna pattern, a noise curve at some frequencies) then costs
+    one compile per argument structure and shapes instead of one per array operation it
+    makes (~40 ms each on a 2-core CPU), and runs as one fused program. With a tracer
+    among its arguments (inside a caller's `jit`, `vmap` or `grad`, as in every SNR and
+    Fisher program, whose detectors are inputs) the function is traced inline, so the
+    caller's program is the one it would be without the wrapper; a call whose arguments
+    are all values stays one nested program even inside a trace, which XLA inlines.
+    Every leaf of the arguments is an input of the compiled program, Python floats (a
+    detector's angles, ``t=0.0``) too, so a new value compiles nothing.
+    """
+    compiled = jax.jit(fun)
+
+    @functools.wraps(fun)
+    def call(*args, **kwargs):
+        if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((args, kwargs))):
+            return fun(*args, **kwargs)
+        return compiled(*args, **kwargs)
+
+    return call

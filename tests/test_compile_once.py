@@ -174,3 +174,32 @@ def test_catalog_observations_compile_once_for_every_size(pool, count_compiles):
     np.testing.assert_allclose(
         d_obs[[0, 999, 1499]], dl[[0, 999, 1499]] + s_tot[[0, 999, 1499]] * noise, rtol=1e-15
     )
+
+
+def test_geometry_and_noise_called_on_values_compile_one_program(count_compiles):
+    # An eager antenna pattern or noise-curve evaluation is one compiled program (it was
+    # ~25 and ~8, one per array operation); new detector angles, times or frequencies of
+    # the same shapes compile nothing. Traced (the detector an input, as in the SNR and
+    # Fisher programs) the function is inlined: the caller's jaxpr holds its operations,
+    # no nested program, so those programs are the ones they were without it.
+    from jaxsiren.gw.psd import psd
+
+    det = js.network("ET").detectors[0]
+    sky = [np.linspace(0.1, 3.0, 7), np.linspace(0.0, 6.0, 7), np.linspace(0.0, 3.0, 7)]
+    with count_compiles() as n:
+        fp, fx = js.antenna_pattern(det, *sky, 600.0)
+    assert n[0] == 1
+    moved = eqx.tree_at(lambda d: (d.gamma, d.latitude), det, (0.4, -0.2))
+    with count_compiles() as n:
+        js.antenna_pattern(moved, *sky, 1200.0)
+        psd(det.noise, np.linspace(5.0, 500.0, 9))
+        psd(det.noise, np.linspace(3.0, 900.0, 9))
+    assert n[0] == 1  # the psd's program; the second frequencies reuse it
+    # The compiled values are those of the operations traced inline (a caller's vmap),
+    # to rounding (XLA fuses the two programs differently).
+    one = jax.vmap(lambda th, ph, ps: js.antenna_pattern(det, th, ph, ps, 600.0))(*sky)
+    np.testing.assert_allclose(np.asarray(fp), np.asarray(one[0]), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(fx), np.asarray(one[1]), rtol=0, atol=1e-15)
+    jaxpr = jax.make_jaxpr(lambda d, th: js.antenna_pattern(d, th, 0.3, 0.2))(as_traced(det), 0.5)
+    nested = {e.params["name"] for e in jaxpr.jaxpr.eqns if "name" in e.params}  # jnp's own jits
+    assert not nested & {"antenna_pattern", "polarization_axes", "arm_vectors", "source_direction"}, nested

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
+from jaxsiren._compile import jit_when_concrete
 from jaxsiren.constants import OMEGA_EARTH_RAD_S, R_EARTH_S
 from jaxsiren.gw.psd import NoiseCurve, noise_curve
 
@@ -57,6 +58,7 @@ def _site_basis(det: Detector, t: Float[ArrayLike, "*t"]):
     return e_r, e_e, e_n
 
 
+@jit_when_concrete
 def arm_vectors(det: Detector, t: Float[ArrayLike, "*t"] = 0.0):
     """Unit vectors of arms l and m at time t [s], each of shape (*t, 3)."""
     _, e_e, e_n = _site_basis(det, t)
@@ -67,6 +69,7 @@ def arm_vectors(det: Detector, t: Float[ArrayLike, "*t"] = 0.0):
     return l_arm, m_arm
 
 
+@jit_when_concrete
 def detector_tensor(det: Detector, t: Float[ArrayLike, "*t"] = 0.0) -> Float[Array, "*t 3 3"]:
     """D(t) = (l l - m m)/2 in the geocentric inertial frame."""
     l_arm, m_arm = arm_vectors(det, t)
@@ -74,18 +77,21 @@ def detector_tensor(det: Detector, t: Float[ArrayLike, "*t"] = 0.0) -> Float[Arr
     return 0.5 * (outer(l_arm) - outer(m_arm))
 
 
+@jit_when_concrete
 def position(det: Detector, t: Float[ArrayLike, "*t"] = 0.0) -> Float[Array, "*t 3"]:
     """Detector position r(t) = R e_r(t) in light-seconds [s]."""
     e_r, _, _ = _site_basis(det, t)
     return R_EARTH_S * e_r
 
 
+@jit_when_concrete
 def source_direction(theta: Float[ArrayLike, "*s"], phi: Float[ArrayLike, "*s"]) -> Float[Array, "*s 3"]:
     """Unit vector n(theta, phi) pointing to the source (polar angle theta, azimuth phi, rad)."""
     st = jnp.sin(theta)
     return jnp.stack([st * jnp.cos(phi), st * jnp.sin(phi), jnp.cos(theta) + 0.0 * st], axis=-1)
 
 
+@jit_when_concrete
 def polarization_axes(theta, phi, psi):
     """The axes (X, Y) of the module docstring, each of shape (..., 3)."""
     ct, st = jnp.cos(theta), jnp.sin(theta)
@@ -97,6 +103,7 @@ def polarization_axes(theta, phi, psi):
     return x_ax, y_ax
 
 
+@jit_when_concrete
 def antenna_pattern(
     det: Detector,
     theta: Float[ArrayLike, "*s"],

@@ -16,6 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from jaxsiren._compile import jit_when_concrete
+
 BUILTIN_CURVES = {
     # name: (file, column kind); sources of every table in data/psd/PROVENANCE.md.
     # The paper's two curves (Hild et al. 2011, ET-0000A-18; CE-T2000007 via gwbench):
@@ -58,6 +60,7 @@ class NoiseCurve(eqx.Module):
         return float(np.exp(self.log_f[-1]))
 
 
+@jit_when_concrete
 def log_psd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
     """ln S_n(f), linear in ln f between nodes, +inf outside the tabulated range."""
     lf = jnp.log(jnp.asarray(f))
@@ -65,16 +68,19 @@ def log_psd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
     return jnp.where(inside, jnp.interp(lf, curve.log_f, curve.log_psd), jnp.inf)
 
 
+@jit_when_concrete
 def psd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
     """S_n(f) [1/Hz] by log-log interpolation; +inf outside the tabulated range."""
     return jnp.exp(log_psd(curve, f))
 
 
+@jit_when_concrete
 def asd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
     """sqrt(S_n(f)) [1/sqrt(Hz)]; +inf outside the tabulated range."""
     return jnp.exp(0.5 * log_psd(curve, f))
 
 
+@jit_when_concrete
 def inverse_asd(curve: NoiseCurve, f: Float[ArrayLike, "*f"]) -> Float[Array, "*f"]:
     """1/sqrt(S_n(f)) [sqrt(Hz)], exactly 0 outside the tabulated range (whitening weight)."""
     return jnp.exp(-0.5 * log_psd(curve, f))
@@ -318,6 +324,7 @@ def stack_grids(grids) -> ProductGrid:
     return jax.tree.map(lambda *xs: np.stack(xs), *[padded(g) for g in grids])
 
 
+@jit_when_concrete
 def product_weights(grid: ProductGrid, u_cut):
     """Omega_k, shape (n,), of `ProductGrid` for an upper cut-off u_cut = ln f_cut.
 
