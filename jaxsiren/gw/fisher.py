@@ -18,7 +18,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren._chunks import DEFAULT_CHUNK, event_mesh, map_chunks, to_device
+from jaxsiren._chunks import DEFAULT_CHUNK, as_input, event_mesh, map_chunks, to_device
 from jaxsiren._compile import jit
 from jaxsiren.gw.network import Network, as_batch, detectors_by_vmap, whitened_strain
 from jaxsiren.gw.waveform import PARAMETER_NAMES, PHASE_FREE_FIELDS, SourceParams
@@ -225,9 +225,10 @@ def marginal_fisher(
         if not s >= 0:
             raise ValueError(f"prior width of {p} must be >= 0 (0: known exactly; inf: free), got {s!r}")
     free = [p for p in wrt if p not in keep and prior.get(p, jnp.inf) > 0]
-    fim = jnp.asarray(fim)
+    fim = as_input(fim)  # a host array stays one: no copy program per shape
     ik = tuple(wrt.index(p) for p in keep)
     if not free:
+        fim = jnp.asarray(fim)
         f_kk = fim[..., jnp.asarray(ik)[:, None], jnp.asarray(ik)[None, :]]
         zeros = jnp.zeros(fim.shape[:-2])
         return MarginalFisher(f_kk, keep, zeros, jnp.ones(fim.shape[:-2]), zeros.astype(bool))
@@ -235,15 +236,15 @@ def marginal_fisher(
     # One array input, so a new width is not a new program (widths are concrete: checked above).
     widths = [prior.get(p, np.inf) for p in free]
     precision = np.array([1.0 / w**2 if np.isfinite(w) else 0.0 for w in widths], dtype=float)
-    schur, rel_error, condition = _schur_complement(fim, ik, inn, precision)
-    flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
+    schur, rel_error, condition, flag = _schur_complement(fim, ik, inn, precision)
     return MarginalFisher(schur, keep, rel_error, condition, flag)
 
 
 @jit
 def _schur_complement(fim, ik, inn, precision):
-    """(Schur complement onto indices `ik`, rel_error, condition) with the nuisance block
-    `inn` (+ diag(precision)) pseudo-inverted after Jacobi scaling: one compiled program."""
+    """(Schur complement onto indices `ik`, rel_error, condition, ill-conditioned flag)
+    with the nuisance block `inn` (+ diag(precision)) pseudo-inverted after Jacobi
+    scaling: one compiled program."""
     fim = jnp.asarray(fim)
     ik, inn = jnp.asarray(ik), jnp.asarray(inn)
     f_kk = fim[..., ik[:, None], ik[None, :]]
@@ -261,4 +262,5 @@ def _schur_complement(fim, ik, inn, precision):
     condition = top[..., 0] / jnp.maximum(jnp.min(jnp.abs(lam), axis=-1), 1e-300 * top[..., 0])
     bs = b / d[..., None, :]
     schur = f_kk - bs @ inv_scaled @ jnp.swapaxes(bs, -1, -2)
-    return 0.5 * (schur + jnp.swapaxes(schur, -1, -2)), rel_error, condition
+    flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
+    return 0.5 * (schur + jnp.swapaxes(schur, -1, -2)), rel_error, condition, flag

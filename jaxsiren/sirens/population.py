@@ -19,7 +19,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range, is_concrete
 from jaxsiren._chunks import as_input, as_traced
-from jaxsiren._compile import jit
+from jaxsiren._compile import jit, jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.constants import SIDEREAL_DAY_S
 from jaxsiren.cosmology import (
@@ -34,7 +34,11 @@ from jaxsiren.sirens.priors import Prior
 
 
 class SFR(eqx.Module):
-    """A cosmic star-formation-rate model, SFR(z)."""
+    """A cosmic star-formation-rate model, SFR(z).
+
+    The models' ``__call__`` is `jaxsiren._compile.jit_when_concrete`: evaluated on
+    values (a plot of the SFR) it is one compiled program, not one per array operation.
+    """
 
     def __call__(self, z: Float[ArrayLike, "*z"]) -> Float[Array, "*z"]:
         raise NotImplementedError
@@ -62,6 +66,7 @@ class FiducialSFR(SFR):
     b: float = 1.8
     pop3: bool = eqx.field(static=True, default=False)
 
+    @jit_when_concrete
     def __call__(self, z):
         sfr = _springel_hernquist(z, self.nu, self.z_m, self.a, self.b)
         if self.pop3:
@@ -80,6 +85,7 @@ class KistlerSFR(SFR):
     C: float = 11.5
     zeta: float = -10.0
 
+    @jit_when_concrete
     def __call__(self, z):
         lz = jnp.log1p(jnp.asarray(z))
         terms = jnp.stack(
@@ -100,6 +106,7 @@ class HopkinsSFR(SFR):
     slopes: tuple[float, float, float] = (3.44, -0.26, -7.8)
     breaks: tuple[float, float] = (0.97, 4.48)
 
+    @jit_when_concrete
     def __call__(self, z):
         lz = jnp.log1p(jnp.asarray(z))
         l1, l2 = jnp.log1p(self.breaks[0]), jnp.log1p(self.breaks[1])  # traceable: breaks may be fitted

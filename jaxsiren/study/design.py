@@ -151,19 +151,23 @@ def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSamp
         raise ValueError(f"n_sources must be a positive integer, got {n_sources!r}")
     cosmo, pop = cosmology_of(cfg), population_of(cfg)
     key_src = jax.random.fold_in(key, 0)
-    index = jnp.arange(n_sources)
+    index = np.arange(n_sources)  # host indices: the draw program's blocks, no iota program
     src = draw_sources(key_src, index, redshift_table(cosmo, pop), pop, FaceOnPrior(1.0), cosmo)
-    jac = jax.jacfwd(lambda p: luminosity_distance(FlatLambdaCDM(H0=p[0], Om=p[1]), src.z))(
-        jnp.array([cosmo.H0, cosmo.Om], dtype=float)
-    )
     return PopulationSample(
         params=src.params,
         z=src.z,
         xi=src.xi,
         sigma_lens=lensing_error(src.z, src.params.dl),
-        dl_jacobian=jac,
+        dl_jacobian=_distance_jacobian(np.array([cosmo.H0, cosmo.Om], dtype=float), src.z),
         cosmo=cosmo,
     )
+
+
+@jax.jit
+def _distance_jacobian(h0_om, z):
+    """d d_L / d(H0, Om) [Mpc per km/s/Mpc, Mpc] of flat Lambda-CDM at each z, (n, 2): one
+    compiled program per sample size (eagerly, jacfwd would compile one per operation)."""
+    return jax.jacfwd(lambda p: luminosity_distance(FlatLambdaCDM(H0=p[0], Om=p[1]), z))(h0_om)
 
 
 def inclination_of(design: Design, xi):
