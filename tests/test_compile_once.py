@@ -185,15 +185,17 @@ def test_geometry_and_noise_called_on_values_compile_one_program(count_compiles)
     from jaxsiren.gw.psd import psd
 
     det = js.network("ET").detectors[0]
-    sky = [np.linspace(0.1, 3.0, 7), np.linspace(0.0, 6.0, 7), np.linspace(0.0, 3.0, 7)]
+    # 37 sky points and 29 frequencies: shapes no other test uses, so the first calls
+    # compile here whichever test files this worker ran before.
+    sky = [np.linspace(0.1, 3.0, 37), np.linspace(0.0, 6.0, 37), np.linspace(0.0, 3.0, 37)]
     with count_compiles() as n:
         fp, fx = js.antenna_pattern(det, *sky, 600.0)
     assert n[0] == 1
     moved = eqx.tree_at(lambda d: (d.gamma, d.latitude), det, (0.4, -0.2))
     with count_compiles() as n:
         js.antenna_pattern(moved, *sky, 1200.0)
-        psd(det.noise, np.linspace(5.0, 500.0, 9))
-        psd(det.noise, np.linspace(3.0, 900.0, 9))
+        psd(det.noise, np.linspace(5.0, 500.0, 29))
+        psd(det.noise, np.linspace(3.0, 900.0, 29))
     assert n[0] == 1  # the psd's program; the second frequencies reuse it
     # The compiled values are those of the operations traced inline (a caller's vmap),
     # to rounding (XLA fuses the two programs differently).
