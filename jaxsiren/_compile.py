@@ -9,6 +9,10 @@ so no global JAX state changes and a user's own programs are untouched. It is ap
 only where the default backend is the CPU and only if this XLA knows it (checked once
 by compiling a one-operation program); elsewhere `jit` is plain `eqx.filter_jit`.
 ``jit(fun, quick=True)`` also skips LLVM's optimisation passes, for small programs.
+
+`jit_when_concrete` is for the small public functions a user calls on values (antenna
+patterns, noise curves, SFR models): one program per call signature there, and the
+function itself inside the programs that trace it.
 """
 
 import functools
