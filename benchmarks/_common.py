@@ -33,5 +33,19 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+"""JAX's monitoring event recorded once per XLA executable its backend compiles."""
+
+
+def compile_log() -> list[float]:
+    """A list that from now on receives the seconds of every XLA compilation in this process
+    (its length counts the programs)."""
+    seconds: list[float] = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, secs, **kw: seconds.append(secs) if event == COMPILE_EVENT else None
+    )
+    return seconds
+
+
 def emit(record: dict) -> None:
     print(json.dumps({**machine(), **record}))

@@ -18,18 +18,13 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from _common import emit
+from _common import compile_log, emit
 
 import jaxsiren as js
 from jaxsiren.gw.psd import psd
 from jaxsiren.sirens.population import HopkinsSFR
 
-compiles = []
-jax.monitoring.register_event_duration_secs_listener(
-    lambda event, secs, **kw: (
-        compiles.append(secs) if event == "/jax/core/compile/backend_compile_duration" else None
-    )
-)
+compiles = compile_log()
 
 det = js.network("ET").detectors[0]
 theta, phi, psi = np.linspace(0.1, 3.0, 100), np.linspace(0.0, 6.0, 100), np.linspace(0.0, 3.0, 100)

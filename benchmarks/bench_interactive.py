@@ -18,17 +18,12 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from _common import emit
+from _common import compile_log, emit
 from _events import bns_batch
 
 import jaxsiren as js
 
-compiles = []
-jax.monitoring.register_event_duration_secs_listener(
-    lambda event, secs, **kw: (
-        compiles.append(secs) if event == "/jax/core/compile/backend_compile_duration" else None
-    )
-)
+compiles = compile_log()
 
 net = js.network("ET+CE")
 # Host arrays: slicing them compiles nothing, so only the library's compilations count.

@@ -20,6 +20,11 @@ def is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
+def all_concrete(tree) -> bool:
+    """True if no leaf of `tree` is a tracer."""
+    return all(is_concrete(x) for x in jax.tree.leaves(tree))
+
+
 def check_range(name: str, x, lo: float, hi: float, *, lo_open=False, hi_open=False) -> None:
     """Raise ValueError naming `name` and its range if a concrete `x` leaves it.
 

@@ -28,7 +28,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jaxsiren._checks import is_concrete
+from jaxsiren._checks import all_concrete
 from jaxsiren._compile import jit
 
 EVENT_AXIS = "events"
@@ -67,11 +67,6 @@ optimisation passes (`jaxsiren._compile`): ~30% less compile time, ~2.5x the run
 Longer chunks (a 100-event catalog's 128) are optimised: their run time counts, and a
 warm run reads them from the compilation cache (9x9 Fisher of 100 ET+CE events: 0.23 s
 against 0.52 s quick)."""
-
-
-def all_concrete(tree) -> bool:
-    """True if no leaf of `tree` is a tracer."""
-    return all(is_concrete(x) for x in jax.tree.leaves(tree))
 
 
 def broadcast_flat(arrays, core_ndims):

@@ -21,6 +21,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from jaxsiren._checks import all_concrete
+
 CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 QUICK_CPU_COMPILER_OPTIONS = {**CPU_COMPILER_OPTIONS, "xla_backend_optimization_level": 0}
 """For programs whose compile time dominates their run time (jaxsiren's chunks of fewer than
@@ -60,8 +62,7 @@ def jit(fun=None, *, quick: bool = False, **jit_kwargs):
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((args, kwargs)))
-        options = {} if traced else compiler_options(quick)
+        options = compiler_options(quick) if all_concrete((args, kwargs)) else {}
         key = tuple(sorted(options.items()))
         if key not in versions:
             extra = {"compiler_options": options} if options else {}
@@ -89,8 +90,6 @@ def jit_when_concrete(fun):
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((args, kwargs))):
-            return fun(*args, **kwargs)
-        return compiled(*args, **kwargs)
+        return (compiled if all_concrete((args, kwargs)) else fun)(*args, **kwargs)
 
     return call

@@ -225,7 +225,6 @@ def marginal_fisher(
         if not s >= 0:
             raise ValueError(f"prior width of {p} must be >= 0 (0: known exactly; inf: free), got {s!r}")
     free = [p for p in wrt if p not in keep and prior.get(p, jnp.inf) > 0]
-    fim = as_input(fim)  # a host array stays one: no copy program per shape
     ik = tuple(wrt.index(p) for p in keep)
     if not free:
         fim = jnp.asarray(fim)
@@ -236,7 +235,8 @@ def marginal_fisher(
     # One array input, so a new width is not a new program (widths are concrete: checked above).
     widths = [prior.get(p, np.inf) for p in free]
     precision = np.array([1.0 / w**2 if np.isfinite(w) else 0.0 for w in widths], dtype=float)
-    schur, rel_error, condition, flag = _schur_complement(fim, ik, inn, precision)
+    # A host array goes in as it is (no copy program per shape).
+    schur, rel_error, condition, flag = _schur_complement(as_input(fim), ik, inn, precision)
     return MarginalFisher(schur, keep, rel_error, condition, flag)
 
 
