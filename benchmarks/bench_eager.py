@@ -1,5 +1,6 @@
-"""First calls on values, from a fresh process: an antenna pattern, a noise curve, an SFR and
-a forecast's population sample, as a user exploring in a notebook makes them.
+"""First calls on values, from a fresh process: an antenna pattern, a noise curve, a
+waveform, an SFR and a forecast's population sample, as a user exploring in a notebook
+makes them.
 
 Reports each call's time (compilation included) and the number of XLA programs it
 compiled (JAX's "/jax/core/compile/backend_compile_duration" monitoring events), then
@@ -27,6 +28,8 @@ from jaxsiren.sirens.population import HopkinsSFR
 compiles = compile_log()
 
 det = js.network("ET").detectors[0]
+event = js.SourceParams(mc=1.4, eta=0.25, dl=400.0, theta=1.0, phi=2.0, psi=0.3, v=0.9, tc=600.0)
+freqs = np.geomspace(2.0, 2000.0, 500)
 theta, phi, psi = np.linspace(0.1, 3.0, 100), np.linspace(0.0, 6.0, 100), np.linspace(0.0, 3.0, 100)
 calls = {
     "antenna_pattern_100": lambda: js.antenna_pattern(det, theta, phi, psi, 600.0),
@@ -34,6 +37,8 @@ calls = {
         eqx.tree_at(lambda d: d.gamma, det, 0.4), theta, phi, psi, 900.0
     ),
     "psd_500": lambda: psd(det.noise, np.geomspace(2.0, 2000.0, 500)),
+    "strain_500": lambda: js.strain(event, det, freqs),
+    "strain_new_event": lambda: js.strain(eqx.tree_at(lambda e: e.dl, event, 900.0), det, freqs),
     "hopkins_sfr_200": lambda: HopkinsSFR()(np.linspace(0.0, 8.0, 200)),
     "population_sample_256": lambda: js.population_sample(js.preset("A"), jax.random.key(0), 256).dl_jacobian,
 }

@@ -11,11 +11,12 @@ by compiling a one-operation program); elsewhere `jit` is plain `eqx.filter_jit`
 ``jit(fun, quick=True)`` also skips LLVM's optimisation passes, for small programs.
 
 `jit_when_concrete` is for the small public functions a user calls on values (antenna
-patterns, noise curves, SFR models): one program per call signature there, and the
+patterns, noise curves, waveforms, SFR models): one program per call signature there, and the
 function itself inside the programs that trace it.
 """
 
 import functools
+import inspect
 
 import equinox as eqx
 import jax
@@ -72,7 +73,7 @@ def jit(fun=None, *, quick: bool = False, **jit_kwargs):
     return call
 
 
-def jit_when_concrete(fun):
+def jit_when_concrete(fun=None, *, static_argnames: tuple[str, ...] = ()):
     """`fun` compiled as one program when it is called on values, and `fun` itself inside
     a caller's trace.
 
@@ -84,12 +85,24 @@ def jit_when_concrete(fun):
     caller's program is the one it would be without the wrapper; a call whose arguments
     are all values stays one nested program even inside a trace, which XLA inlines.
     Every leaf of the arguments is an input of the compiled program, Python floats (a
-    detector's angles, ``t=0.0``) too, so a new value compiles nothing.
+    detector's angles, ``t=0.0``) too, so a new value compiles nothing; only the
+    `static_argnames` (Python flags the function branches on, such as
+    ``earth_rotation``) are part of the program. Usable as ``@jit_when_concrete`` or
+    ``@jit_when_concrete(static_argnames=...)``.
     """
-    compiled = jax.jit(fun)
+    if fun is None:
+        return functools.partial(jit_when_concrete, static_argnames=static_argnames)
+    compiled = jax.jit(fun, static_argnames=static_argnames)
+    signature = inspect.signature(fun)
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        return (compiled if all_concrete((args, kwargs)) else fun)(*args, **kwargs)
+        if not all_concrete((args, kwargs)):
+            return fun(*args, **kwargs)
+        if static_argnames:  # one program per flag value, however it was passed (or defaulted)
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()
+            args, kwargs = bound.args, bound.kwargs
+        return compiled(*args, **kwargs)
 
     return call

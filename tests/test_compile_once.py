@@ -205,3 +205,31 @@ def test_geometry_and_noise_called_on_values_compile_one_program(count_compiles)
     jaxpr = jax.make_jaxpr(lambda d, th: js.antenna_pattern(d, th, 0.3, 0.2))(as_traced(det), 0.5)
     nested = {e.params["name"] for e in jaxpr.jaxpr.eqns if "name" in e.params}  # jnp's own jits
     assert not nested & {"antenna_pattern", "polarization_axes", "arm_vectors", "source_direction"}, nested
+
+
+def test_waveform_called_on_values_compiles_one_program(count_compiles):
+    # An eager strain is one compiled program (it was 34, one per array operation): a new
+    # event of the same shapes compiles nothing; earth_rotation, a Python flag the
+    # waveform branches on, is part of the program (one more for False). Traced, the
+    # waveform is inlined, so the SNR and Fisher programs are the ones they were.
+    det = js.network("ET+CE").detectors[3]
+    f = np.geomspace(1.0, 2000.0, 23)  # a length no other test uses
+    ev = js.SourceParams(mc=1.5, eta=0.24, dl=2000.0, theta=1.1, phi=0.4, psi=2.0, v=0.7, tc=5000.0)
+    with count_compiles() as n:
+        h = js.strain(ev, det, f)
+    assert n[0] == 1
+    with count_compiles() as n:
+        js.strain(eqx.tree_at(lambda e: (e.dl, e.mc, e.tc), ev, (900.0, 3.0, 10.0)), det, f)
+        js.strain(ev, det, f, earth_rotation=False)
+        js.strain(ev, det, f, False)
+    assert n[0] == 1  # earth_rotation=False, by keyword or position
+    # The compiled values are those traced inline (a caller's vmap), to rounding: moduli
+    # to 1e-14; phases (~6e7 rad at 1 Hz) to ~1e-15 relative, i.e. ~1e-7 rad absolute,
+    # so the complex values to 1e-7 of the largest.
+    one = jax.vmap(lambda m: js.strain(eqx.tree_at(lambda e: e.mc, ev, m), det, f))(np.array([1.5]))[0]
+    scale = float(np.max(np.abs(one)))
+    np.testing.assert_allclose(np.abs(h), np.abs(one), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(h), np.asarray(one), rtol=0, atol=1e-7 * scale)
+    jaxpr = jax.make_jaxpr(lambda e: js.strain(e, det, f))(as_traced(ev))
+    nested = {e.params["name"] for e in jaxpr.jaxpr.eqns if "name" in e.params}
+    assert not nested & {"strain", "strain_phase", "strain_envelope", "pn_phase", "amplitude"}, nested

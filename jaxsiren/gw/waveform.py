@@ -23,6 +23,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
+from jaxsiren._compile import jit_when_concrete
 from jaxsiren.constants import EULER_GAMMA, MPC_S, MSUN_S
 from jaxsiren.gw.detectors import Detector, antenna_pattern, position, source_direction
 
@@ -76,11 +77,13 @@ SOURCE_FIELDS = tuple(f.name for f in dataclasses.fields(SourceParams))
 """Field order of `SourceParams` (its positional arguments)."""
 
 
+@jit_when_concrete
 def f_lso(ev: SourceParams) -> Float[Array, "*n"]:
     """2 f_LSO = 1/(6^(3/2) pi M) [Hz], M the detector-frame total mass: the paper's f_upper."""
     return 1.0 / (6.0**1.5 * jnp.pi * ev.total_mass * MSUN_S)
 
 
+@jit_when_concrete
 def time_to_merger(mc: Float[ArrayLike, "*n"], f: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
     r"""Newtonian time to merger $t_c - t_f = (5/256) \mathcal{M}_c^{-5/3} (\pi f)^{-8/3}$ [s].
 
@@ -91,6 +94,7 @@ def time_to_merger(mc: Float[ArrayLike, "*n"], f: Float[ArrayLike, "*n"]) -> Flo
     )
 
 
+@jit_when_concrete
 def pn_phase(
     mc: Float[ArrayLike, ""], eta: Float[ArrayLike, ""], f: Float[ArrayLike, "*f"]
 ) -> Float[Array, "*f"]:
@@ -124,6 +128,7 @@ def pn_phase(
     return 3.0 / (128.0 * eta * x**5) * series
 
 
+@jit_when_concrete
 def amplitude(ev: SourceParams) -> Float[Array, "*n"]:
     r"""$A = \sqrt{5\pi/96}\,\pi^{-7/6}\mathcal{M}_c^{5/6}/d_L$ (paper Eq. 8).
 
@@ -138,11 +143,13 @@ def amplitude(ev: SourceParams) -> Float[Array, "*n"]:
     )
 
 
+@jit_when_concrete
 def polarization_factor(v, f_plus, f_cross):
     r"""$(1+v^2)F^+ + 2ivF^\times = Q e^{-i\phi_{(2,0)}}$ (paper Eqs. 9 and 11)."""
     return (1.0 + v**2) * f_plus + 2j * v * f_cross
 
 
+@jit_when_concrete(static_argnames=("earth_rotation",))
 def observation_time(ev: SourceParams, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
     """Time [s] at which frequency f is emitted: t_f with Earth rotation, t_c without."""
     f = jnp.asarray(f)
@@ -156,6 +163,7 @@ def observation_time(ev: SourceParams, f: Float[ArrayLike, "*f"], earth_rotation
 PHASE_FREE_FIELDS = ("dl", "v", "psi")
 
 
+@jit_when_concrete(static_argnames=("earth_rotation",))
 def strain_phase(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
     r"""Phase [rad] of the strain in detector `det`:
     $\Phi_I(f) = 2\pi f (t_c - \hat n\cdot\vec r_I(t_f)) - \pi/4 - 2\phi_c + \Phi_{PN}(f)$.
@@ -168,6 +176,7 @@ def strain_phase(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], ear
     return 2.0 * jnp.pi * f * (ev.tc - delay) - jnp.pi / 4.0 - 2.0 * ev.phic + pn_phase(ev.mc, ev.eta, f)
 
 
+@jit_when_concrete(static_argnames=("earth_rotation",))
 def strain_envelope(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
     r"""The strain without its phase factor, $\tilde h_I(f) e^{-i\Phi_I(f)} = A f^{-7/6}
     [(1+v^2) F_I^+ + 2 i v F_I^\times]$ [1/Hz].
@@ -183,6 +192,7 @@ def strain_envelope(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], 
     return amplitude(ev) * f ** (-7.0 / 6.0) * polarization_factor(ev.v, f_plus, f_cross)
 
 
+@jit_when_concrete(static_argnames=("earth_rotation",))
 def strain(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], earth_rotation: bool = True):
     """Complex strain h_I(f) [1/Hz] of one event (scalar fields) in detector `det`:
     `strain_envelope` times exp(i `strain_phase`).
