@@ -233,3 +233,29 @@ def test_waveform_called_on_values_compiles_one_program(count_compiles):
     jaxpr = jax.make_jaxpr(lambda e: js.strain(e, det, f))(as_traced(ev))
     nested = {e.params["name"] for e in jaxpr.jaxpr.eqns if "name" in e.params}
     assert not nested & {"strain", "strain_phase", "strain_envelope", "pn_phase", "amplitude"}, nested
+
+
+def test_counterpart_and_prior_called_on_values_compile_one_program(count_compiles):
+    # An eager peak flux of a jet in an instrument is one program (it was 17); a prior's
+    # draw from normal deviates one, and a new sigma_v (an input) none. A jet of the other
+    # profile (a static field: another branch) is another program.
+    from jaxsiren.sirens import counterpart
+
+    v = np.linspace(-1.0, 1.0, 31)  # a length no other test uses
+    jet, inst = counterpart.jet("gaussian-gw170817"), counterpart.instrument("Fermi-GBM")
+    with count_compiles() as n:
+        flux = counterpart.peak_flux_per_core_luminosity(jet, inst, 0.5, 2800.0, v)
+        draws = js.FaceOnPrior(0.1).v_from_deviate(v)
+    assert n[0] == 2
+    with count_compiles() as n:
+        counterpart.peak_flux_per_core_luminosity(
+            eqx.tree_at(lambda j: j.theta_c, jet, 0.1), inst, 0.7, 4e3, v
+        )
+        js.FaceOnPrior(0.3).v_from_deviate(v)
+    assert n[0] == 0
+    # Against the operations traced inline (a caller's vmap over the sources): 1e-13
+    # relative leaves room for XLA fusing the logs and exponentials of the two programs
+    # differently (~1e-14 seen).
+    one = jax.vmap(lambda x: counterpart.peak_flux_per_core_luminosity(jet, inst, 0.5, 2800.0, x))(v)
+    np.testing.assert_allclose(np.asarray(flux), np.asarray(one), rtol=1e-13)
+    np.testing.assert_array_equal(np.asarray(draws), np.clip(1.0 - np.abs(0.1 * v), 0.0, 1.0))

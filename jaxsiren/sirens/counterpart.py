@@ -28,7 +28,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
 from jaxsiren._chunks import as_input, as_traced
-from jaxsiren._compile import jit
+from jaxsiren._compile import jit, jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
 
 KEV_ERG = 1.602176634e-9
@@ -77,6 +77,7 @@ class Jet(eqx.Module):
         check_range("alpha_spec", self.alpha_spec, -2.0, 1.0, lo_open=True)
 
 
+@jit_when_concrete
 def viewing_angle(v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
     """theta_v [rad] in [0, pi/2] of a source with v = cos(iota) (face-off folded onto face-on).
 
@@ -88,6 +89,7 @@ def viewing_angle(v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
     return jnp.where(inside, jnp.arccos(jnp.where(inside, a, 0.0)), 0.0)
 
 
+@jit_when_concrete
 def log_profile(jet: Jet, theta_v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
     """ln l(theta_v) of `jet` (in logs: far off axis l underflows, its logarithm does not)."""
     x = jnp.asarray(theta_v) / jet.theta_c
@@ -97,6 +99,7 @@ def log_profile(jet: Jet, theta_v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]
     return -jet.alpha_l * jnp.log(jnp.maximum(x, 1.0))
 
 
+@jit_when_concrete
 def profile(jet: Jet, theta_v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
     """l(theta_v) = L(theta_v)/L_c of `jet`."""
     return jnp.exp(log_profile(jet, theta_v))
@@ -249,6 +252,7 @@ def band_fraction(jet: Jet, inst: Instrument, z, e_peak_kev):
     return jnp.exp(log_band_fraction(jet, inst, z, jnp.log(jnp.asarray(e_peak_kev, dtype=float))))
 
 
+@jit_when_concrete
 def log_peak_flux_per_core_luminosity(jet: Jet, inst: Instrument, z, dl_mpc, v):
     """ln of `peak_flux_per_core_luminosity` (finite however far off axis)."""
     log_l = log_profile(jet, viewing_angle(v))
@@ -257,6 +261,7 @@ def log_peak_flux_per_core_luminosity(jet: Jet, inst: Instrument, z, dl_mpc, v):
     return log_l - log_area + log_band_fraction(jet, inst, z, log_ep)
 
 
+@jit_when_concrete
 def peak_flux_per_core_luminosity(jet: Jet, inst: Instrument, z, dl_mpc, v):
     """Peak flux in `inst`'s band and units for a core luminosity of 1 erg/s.
 

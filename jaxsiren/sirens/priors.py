@@ -25,6 +25,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
 from jaxsiren._chunks import DEFAULT_CHUNK, as_input, broadcast_flat, event_mesh, map_chunks, to_device
+from jaxsiren._compile import jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
 
 # Physical range of v used by the posterior (the paper's positive-v convention).
@@ -80,6 +81,7 @@ class _GaussianV(Prior):
         m = self.mean(v_true)
         return m - _WINDOW_SIGMAS * self.sigma_v, m + _WINDOW_SIGMAS * self.sigma_v
 
+    @jit_when_concrete
     def v_from_deviate(self, xi):
         # Sources beamed around face-on: v = 1 - |N(0, sigma_v)| (paper Sec. 2.4 with Eq.
         # vprior; face-off folded onto face-on), kept in the physical range v >= 0.
@@ -122,6 +124,7 @@ class JetPrior(Prior):
     def support_v(self, v_true):
         return jnp.cos(jnp.minimum(_WINDOW_SIGMAS * self.sigma_iota, jnp.pi)), 1.0
 
+    @jit_when_concrete
     def v_from_deviate(self, xi):
         # iota = |N(0, sigma_iota)| folded onto [0, pi/2] (face-off equivalent to face-on).
         return jnp.abs(jnp.cos(jnp.abs(self.sigma_iota * xi)))
@@ -173,6 +176,7 @@ class TabulatedPrior(Prior):
     def support_v(self, v_true):
         return jnp.cos(self.iota_max), 1.0
 
+    @jit_when_concrete
     def v_from_deviate(self, xi):
         # Inverse CDF at u = Phi(xi): a smooth function of xi (and of the table).
         u = norm.cdf(xi)
