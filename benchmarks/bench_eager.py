@@ -3,8 +3,9 @@ waveform, an SFR and a forecast's population sample, as a user exploring in a no
 makes them.
 
 Reports each call's time (compilation included) and the number of XLA programs it
-compiled (JAX's "/jax/core/compile/backend_compile_duration" monitoring events), then
-the antenna pattern again with new detector angles and time (nothing to compile).
+compiled (JAX's "/jax/core/compile/backend_compile_duration" monitoring events); the
+antenna pattern with new detector angles and time and the strain of a new event come
+again after their first calls (nothing to compile).
 
 Usage: python benchmarks/bench_eager.py
 """
@@ -36,7 +37,7 @@ calls = {
     "antenna_pattern_new_angles": lambda: js.antenna_pattern(
         eqx.tree_at(lambda d: d.gamma, det, 0.4), theta, phi, psi, 900.0
     ),
-    "psd_500": lambda: psd(det.noise, np.geomspace(2.0, 2000.0, 500)),
+    "psd_500": lambda: psd(det.noise, freqs),
     "strain_500": lambda: js.strain(event, det, freqs),
     "strain_new_event": lambda: js.strain(eqx.tree_at(lambda e: e.dl, event, 900.0), det, freqs),
     "hopkins_sfr_200": lambda: HopkinsSFR()(np.linspace(0.0, 8.0, 200)),

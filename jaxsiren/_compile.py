@@ -11,8 +11,9 @@ by compiling a one-operation program); elsewhere `jit` is plain `eqx.filter_jit`
 ``jit(fun, quick=True)`` also skips LLVM's optimisation passes, for small programs.
 
 `jit_when_concrete` is for the small public functions a user calls on values (antenna
-patterns, noise curves, waveforms, SFR models): one program per call signature there, and the
-function itself inside the programs that trace it.
+patterns, noise curves, waveforms, jet profiles and peak fluxes, priors' draws, SFR
+models): one program per call signature there, and the function itself inside the
+programs that trace it.
 """
 
 import functools
