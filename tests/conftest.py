@@ -1,5 +1,9 @@
 """Test configuration: float64 on (the library never does it), shared objects built once.
 
+JAX starts, with float64 on, in `pytest_configure` of every process that runs tests (before
+any test module or jaxsiren is imported); the xdist controller, which only hands tests to
+its workers, never imports it.
+
 Tests that call the CLI in process turn on its compilation cache; it goes to a fresh
 folder of this run (removed at the end), never the user's ~/.cache, so a run here is the
 cold run CI makes and leaves nothing behind.
@@ -10,20 +14,29 @@ import os
 import shutil
 import tempfile
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
 import pytest
-
-import jaxsiren as js
 
 COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
 """JAX's monitoring event recorded once per XLA executable its backend compiles."""
 _COMPILES: list[str] = []
-jax.monitoring.register_event_duration_secs_listener(
-    lambda event, secs, **kw: _COMPILES.append(event) if event == COMPILE_EVENT else None
-)
+
+
+def _start_jax() -> None:
+    """float64 on before jaxsiren is imported, and every backend compile counted."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, secs, **kw: _COMPILES.append(event) if event == COMPILE_EVENT else None
+    )
+
+
+def _runs_no_tests(config) -> bool:
+    """The xdist controller: it hands the tests to its workers and imports no JAX (2.3 s on
+    this 2-core VM, before the workers start)."""
+    option = config.option
+    distributed = getattr(option, "numprocesses", None) and getattr(option, "dist", "no") != "no"
+    return bool(distributed) and not hasattr(config, "workerinput")
 
 
 @pytest.fixture(scope="session")
@@ -42,20 +55,28 @@ def count_compiles():
 
 @pytest.fixture(scope="session")
 def cosmo():
+    import jaxsiren as js
+
     return js.FlatLambdaCDM(H0=67.8, Om=0.308)
 
 
 @pytest.fixture(scope="session")
 def net_et():
+    import jaxsiren as js
+
     return js.network("ET")
 
 
 @pytest.fixture(scope="session")
 def net_etce():
+    import jaxsiren as js
+
     return js.network("ET+CE")
 
 
 def pytest_configure(config):
+    if not _runs_no_tests(config):
+        _start_jax()
     if hasattr(config, "workerinput") or "JAXSIREN_CACHE_DIR" in os.environ:
         return  # an xdist worker (the controller set it) or the caller's own choice
     folder = tempfile.mkdtemp(prefix="jaxsiren-tests-cache-")
