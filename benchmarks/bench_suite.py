@@ -57,22 +57,18 @@ def _listen(event, secs, fun_name="?", **kw):
         _programs[fun_name][1] += secs
 
 
-def _runs_tests(config) -> bool:
-    """False in the xdist controller, which hands the tests to its workers."""
-    controller = getattr(config.option, "numprocesses", None) and getattr(config.option, "dist", "no") != "no"
-    return hasattr(config, "workerinput") or not controller
-
-
 def pytest_configure(config):
-    if os.environ.get(_DIR_VAR) and _runs_tests(config):
-        import jax
-
-        jax.monitoring.register_event_duration_secs_listener(_listen)
-        _marks["configure"] = time.time()
+    _marks["configure"] = time.time()
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
+    # JAX's events are listened to from a process's first test on: the xdist controller,
+    # which runs none, never imports JAX (compiles at collection belong to no test anyway).
+    if not _tests and os.environ.get(_DIR_VAR):
+        import jax
+
+        jax.monitoring.register_event_duration_secs_listener(_listen)
     before, t0, cpu0, kids0 = dict(_now), time.time(), time.process_time(), _children_cpu()
     yield
     rec = {"test": item.nodeid, "start": t0, "wall_s": time.time() - t0, "cpu_s": time.process_time() - cpu0,
@@ -83,7 +79,7 @@ def pytest_runtest_protocol(item, nextitem):
 
 def pytest_unconfigure(config):
     folder = os.environ.get(_DIR_VAR)
-    if not folder or not _runs_tests(config):
+    if not folder or not _tests:  # not profiling, or a process that ran no test
         return
     _marks["unconfigure"] = time.time()
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
