@@ -17,6 +17,9 @@ its last and finished. The run then prints:
 
 Usage: python benchmarks/bench_suite.py [--top N] [--json PATH] [-- PYTEST ARGS]
 
+``--json`` also keeps each test's compiled programs by name (count and seconds): a program
+family compiled in many tests, at different shapes, shows where tests could share one.
+
 The plugin's records go to a temporary folder, removed afterwards. The suite runs as CI
 runs it (its own fresh compilation-cache folder, conftest.py).
 """
@@ -42,6 +45,7 @@ _EVENTS = {
 }
 _now = {"trace_s": 0.0, "lower_s": 0.0, "compile_s": 0.0, "programs": 0}
 _programs: dict[str, list] = collections.defaultdict(lambda: [0, 0.0])  # name -> [count, s]
+_test_programs: dict[str, list] = collections.defaultdict(lambda: [0, 0.0])  # the same, this test
 _tests: list[dict] = []
 _marks: dict[str, float] = {}
 
@@ -53,8 +57,9 @@ def _listen(event, secs, fun_name="?", **kw):
     _now[key] += secs
     if key == "compile_s":
         _now["programs"] += 1
-        _programs[fun_name][0] += 1
-        _programs[fun_name][1] += secs
+        for programs in (_programs, _test_programs):
+            programs[fun_name][0] += 1
+            programs[fun_name][1] += secs
 
 
 def pytest_configure(config):
@@ -70,10 +75,11 @@ def pytest_runtest_protocol(item, nextitem):
 
         jax.monitoring.register_event_duration_secs_listener(_listen)
     before, t0, cpu0, kids0 = dict(_now), time.time(), time.process_time(), _children_cpu()
+    _test_programs.clear()
     yield
     rec = {"test": item.nodeid, "start": t0, "wall_s": time.time() - t0, "cpu_s": time.process_time() - cpu0,
            "subprocess_cpu_s": _children_cpu() - kids0}  # fmt: skip
-    rec.update({k: _now[k] - before[k] for k in _now})
+    rec.update({k: _now[k] - before[k] for k in _now}, compiled=dict(_test_programs))
     _tests.append(rec)
 
 
