@@ -254,25 +254,45 @@ def _further(r: Run) -> dict:
     return further
 
 
+SFR_CURVES = (("Fiducial", "B"), ("Kistler", "B-kistler"), ("Hopkins", "B-hopkins"))
+"""The SFR comparison's populations: (label, preset)."""
+
+
+def _curves(r: Run) -> dict:
+    """The model curves the figures draw: the sigma-v study of one interferometer (Fig.
+    sigma_vs_v, 1,024 sky positions per point in the full run), each population's P(z),
+    sigma_lens/d_L and the fiducial d_L(z). One stored unit, so the figures only draw and a
+    run resumed in the figures computes nothing again."""
+
+    def compute() -> dict:
+        a, zl = r.cfg_of("A"), np.linspace(0, 5, 200)
+        populations = ("A", *(name for _, name in SFR_CURVES))
+        return {
+            "sigma_vs_v": pipeline.sigma_vs_v_study(n_angles=r.st.n_angles, seed=r.seed),
+            "p_of_z": {n: pipeline.theory_redshift_curve(r.cfg_of(n)) for n in populations},
+            "lensing": (zl, pipeline.lensing_curve(zl)),
+            "fiducial_dl": (zl, pipeline.fiducial_distance_curve(a, zl)),
+        }
+
+    return r.store("curves", compute)
+
+
 def _figures(r: Run) -> None:
-    """Every figure of the paper (`Run.figures` lists the PNGs)."""
-    cats, lcdm = r.made["catalogs"], r.made["lcdm"]["by_config"]
+    """Every figure of the paper (`Run.figures` lists the PNGs), drawn from stored results."""
+    cats, lcdm, curves = r.made["catalogs"], r.made["lcdm"]["by_config"], r.made["curves"]
     gps, ohd = r.made["gp"]["by_config"], r.made["gp"]["ohd"]
     a = r.cfg_of("A")
-    r.fig(
-        plotting.plot_sigma_vs_v(pipeline.sigma_vs_v_study(n_angles=r.st.n_angles, seed=r.seed)), "sigma_vs_v"
-    )
+    r.fig(plotting.plot_sigma_vs_v(curves["sigma_vs_v"]), "sigma_vs_v")
     r.fig(
         plotting.plot_redshift_distributions(
             {"ET+CE": {"A": cats["A"], "B": cats["B"]}, "ET": {"C": cats["C"], "D": cats["D"]}},
-            pipeline.theory_redshift_curve(a),
+            curves["p_of_z"]["A"],
         ),
         "z_distribution",
     )
-    zl = np.linspace(0, 5, 200)
     panels = {"ET+CE": ({"A": cats["A"], "B": cats["B"]}, 5.0), "ET": ({"C": cats["C"], "D": cats["D"]}, 3.5)}
-    r.fig(plotting.plot_error_z(panels, (zl, pipeline.lensing_curve(zl))), "error_z")
-    fid = {k: (zl, pipeline.fiducial_distance_curve(a, zl)) for k in PAPER_CONFIGS}
+    r.fig(plotting.plot_error_z(panels, curves["lensing"]), "error_z")
+    fid = dict.fromkeys(PAPER_CONFIGS, curves["fiducial_dl"])  # one cosmology for all four
     mock = {k: (cats[k], 4.0 if k in "AB" else 3.0) for k in PAPER_CONFIGS}
     r.fig(plotting.plot_mock_data(mock, fid), "mock_data")
     r.fig(plotting.plot_lcdm_errors({k: lcdm[k]["subsets"] for k in PAPER_CONFIGS}, a.H0), "lcdm_error")
@@ -285,9 +305,8 @@ def _figures(r: Run) -> None:
         plotting.plot_gw_vs_ohd({k: g["hubble"] for k, g in gps.items()}, ohd["data"], ohd["hubble"]),
         "gw_vs_ohd",
     )
-    sfr_cats = {"Fiducial": cats["B"], "Kistler": cats["B-kistler"], "Hopkins": cats["B-hopkins"]}
-    sfr_th = {label: pipeline.theory_redshift_curve(r.cfg_of(n)) for label, n in
-              (("Fiducial", "B"), ("Kistler", "B-kistler"), ("Hopkins", "B-hopkins"))}  # fmt: skip
+    sfr_cats = {label: cats[n] for label, n in SFR_CURVES}
+    sfr_th = {label: curves["p_of_z"][n] for label, n in SFR_CURVES}
     r.fig(plotting.plot_sfr_comparison(sfr_cats, sfr_th), "sfr_comparison")
     varied = {k: (cats[f"{k}-measured"], cats[k]) for k in PAPER_CONFIGS}
     r.fig(plotting.plot_error_pairs(varied, labels=("varied v-bar", "fixed v-bar")), "error_varied_v")
@@ -345,7 +364,8 @@ STAGES = (
     Stage("lcdm", ("catalogs",), _lcdm),
     Stage("gp", ("catalogs",), _gp),
     Stage("further", ("catalogs",), _further),
-    Stage("figures", ("catalogs", "lcdm", "gp"), _figures),
+    Stage("curves", (), _curves),
+    Stage("figures", ("catalogs", "lcdm", "gp", "curves"), _figures),
     Stage("counterparts", ("catalogs",), _counterparts),
 )
 """The paper end to end, in order; each stage's wall time is reported under its name."""
