@@ -34,6 +34,7 @@ from jaxsiren.gw import network as network_module
 from jaxsiren.gw.detectors import (
     Detector,
     antenna_pattern,
+    arrival_delay,
     cosmic_explorer,
     detector_tensor,
     et_triangle,
@@ -143,6 +144,7 @@ __all__ = [
     "SourceParams",
     "age",
     "antenna_pattern",
+    "arrival_delay",
     "comoving_distance",
     "constants",
     "cosmic_explorer",
