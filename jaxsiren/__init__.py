@@ -34,7 +34,6 @@ from jaxsiren.gw import network as network_module
 from jaxsiren.gw.detectors import (
     Detector,
     antenna_pattern,
-    arrival_delay,
     cosmic_explorer,
     detector_tensor,
     et_triangle,
@@ -144,7 +143,6 @@ __all__ = [
     "SourceParams",
     "age",
     "antenna_pattern",
-    "arrival_delay",
     "comoving_distance",
     "constants",
     "cosmic_explorer",

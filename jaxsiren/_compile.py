@@ -2,13 +2,12 @@
 
 On the CPU, XLA's newer MLIR fusion emitters spend ~40% more compile time on our
 programs (elementwise strains over events x detectors x frequencies) than the classic
-emitters, for the same run time and the same results to an ulp or so (the two contract
-multiply-adds differently). Measured on the (d_L, v) Fisher program of ET+CE: 1.06 s
-against 0.65 s to compile; 8 and 256 events per chunk run equally fast. The option is
-given per program (``jax.jit(compiler_options=...)``), so no global JAX state changes
-and a user's own programs are untouched. It is applied only where the default backend
-is the CPU and only if this XLA knows it (checked once by compiling a one-operation
-program); elsewhere `jit` is plain `eqx.filter_jit`.
+emitters, for the same run time and bit-identical results (measured on the (d_L, v)
+Fisher program of ET+CE: 1.06 s against 0.65 s to compile; 8 and 256 events per chunk
+run equally fast). The option is given per program (``jax.jit(compiler_options=...)``),
+so no global JAX state changes and a user's own programs are untouched. It is applied
+only where the default backend is the CPU and only if this XLA knows it (checked once
+by compiling a one-operation program); elsewhere `jit` is plain `eqx.filter_jit`.
 ``jit(fun, quick=True)`` also skips LLVM's optimisation passes, for small programs.
 
 `jit_when_concrete` is for the small public functions a user calls on values (antenna

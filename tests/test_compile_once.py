@@ -92,8 +92,8 @@ def test_small_batches_share_a_few_programs(pool, net_et_small, count_compiles):
 
 def test_cpu_compiler_options_change_no_number(pool, net_et_small, count_compiles):
     # jaxsiren compiles its programs with per-program CPU options (jaxsiren._compile): a
-    # compile-time choice of XLA's code generator, which must not change the result beyond
-    # rounding against the same program compiled with XLA's defaults.
+    # compile-time choice of XLA's code generator, which must not change a single bit of
+    # the result against the same program compiled with XLA's defaults.
     import importlib
 
     compile_module = importlib.import_module("jaxsiren._compile")
@@ -104,10 +104,6 @@ def test_cpu_compiler_options_change_no_number(pool, net_et_small, count_compile
         assert compile_module.compiler_options() == compile_module.CPU_COMPILER_OPTIONS
     # A full chunk: the library's own executables (those `snr` and `fisher_matrix` run, so
     # reading them back compiles nothing), against the programs compiled with XLA's defaults.
-    # The two code generators contract multiply-adds differently, which moves an entry by an
-    # ulp or so (seen: 3 ulp); each is a sum of 3 x 201 terms of one sign (SNR^2, the Fisher
-    # diagonal), so even all of them moved the same way stay within 603 x 2.2e-16 = 1.3e-13
-    # of the event's largest entry.
     ev = take(pool, 0, chunks_module.DEFAULT_CHUNK)
     js.snr(ev, net_et_small), js.fisher_matrix(ev, net_et_small)
     for program, shared in (
@@ -118,9 +114,8 @@ def test_cpu_compiler_options_change_no_number(pool, net_et_small, count_compile
         with count_compiles() as n:
             ours = chunks_module._jitted(program)(ev, shared)
         assert n[0] == 0
-        plain = np.asarray(eqx.filter_jit(program)(ev, shared)).reshape(len(ev.mc), -1)
-        scale = np.max(np.abs(plain), axis=1, keepdims=True)
-        assert np.max(np.abs(np.asarray(ours).reshape(plain.shape) - plain) / scale) < 2e-13
+        plain = eqx.filter_jit(program)(ev, shared)
+        np.testing.assert_array_equal(np.asarray(ours), np.asarray(plain))
 
 
 def test_small_batches_agree_with_full_chunks(pool, net_et_small):

@@ -6,7 +6,7 @@ import pytest
 
 import jaxsiren as js
 from jaxsiren.constants import R_EARTH_S, SIDEREAL_DAY_S
-from jaxsiren.gw.detectors import arm_vectors, arrival_delay, polarization_axes, source_direction
+from jaxsiren.gw.detectors import arm_vectors, polarization_axes, source_direction
 
 ET = js.et_triangle()
 CE = js.cosmic_explorer("USA")
@@ -76,12 +76,11 @@ def test_zenith_source_closed_form(det, t):
 
 
 @pytest.mark.parametrize("det", [ET[1], CE_AUS], ids=lambda d: d.name)
-def test_patterns_and_delay_are_the_tensor_contractions(det):
-    # antenna_pattern and arrival_delay are written in components (one cosine and sine of
-    # the rotation angle per time); here the same quantities from the 3x3 detector tensor
-    # and the position vector, D : (XX - YY), D : (XY + YX) and n . r, for one source
-    # direction at 97 times over a sidereal day and 64 directions at one time. Entries are
-    # O(1) (patterns) and O(R/c = 0.02 s) (delays), so 1e-15 and 1e-17 s are ~10 ulp.
+def test_patterns_are_the_tensor_contractions(det):
+    # antenna_pattern (arm projections l.X, m.Y, ...) against the 3x3 detector tensor's
+    # contractions D : (XX - YY) and D : (XY + YX), for one source direction at 97 times
+    # over a sidereal day and 64 directions at one time. Entries are O(1), so 1e-15 is a
+    # few ulp.
     t = np.linspace(0.0, SIDEREAL_DAY_S, 97)
     th, ph, ps = np.linspace(0.1, 3.0, 64), np.linspace(0.0, 6.2, 64), np.linspace(0.0, 3.1, 64)
     for theta, phi, psi, times in ((th[5], ph[40], ps[9], t), (th, ph, ps, 3.7e4)):
@@ -92,8 +91,6 @@ def test_patterns_and_delay_are_the_tensor_contractions(det):
         e_cross = np.einsum("...i,...j->...ij", x, y) + np.einsum("...i,...j->...ij", y, x)
         np.testing.assert_allclose(fp, np.sum(d * e_plus, axis=(-2, -1)), rtol=0, atol=1e-15)
         np.testing.assert_allclose(fx, np.sum(d * e_cross, axis=(-2, -1)), rtol=0, atol=1e-15)
-        delay = np.sum(np.asarray(source_direction(theta, phi)) * np.asarray(js.position(det, times)), -1)
-        np.testing.assert_allclose(arrival_delay(det, theta, phi, times), delay, rtol=0, atol=1e-17)
 
 
 def test_pole_detector_textbook_pattern(sky):

@@ -85,23 +85,6 @@ def position(det: Detector, t: Float[ArrayLike, "*t"] = 0.0) -> Float[Array, "*t
 
 
 @jit_when_concrete
-def arrival_delay(
-    det: Detector, theta: Float[ArrayLike, "*s"], phi: Float[ArrayLike, "*s"], t: Float[ArrayLike, "*s"] = 0.0
-) -> Float[Array, "*s"]:
-    """n . r(t) [s] for the source direction n(theta, phi) (rad): how much earlier a wave
-    from there reaches the detector than the geocentre, at time t [s].
-
-    `position` dotted with `source_direction`, written in components,
-    R [cos b (cos lambda n_x + sin lambda n_y) + sin b n_z]: per time one cosine and sine
-    and no 3-vectors.
-    """
-    lam = det.longitude + OMEGA_EARTH_RAD_S * jnp.asarray(t)
-    n = source_direction(theta, phi)
-    cb, sb = jnp.cos(det.latitude), jnp.sin(det.latitude)
-    return R_EARTH_S * (cb * (jnp.cos(lam) * n[..., 0] + jnp.sin(lam) * n[..., 1]) + sb * n[..., 2])
-
-
-@jit_when_concrete
 def source_direction(theta: Float[ArrayLike, "*s"], phi: Float[ArrayLike, "*s"]) -> Float[Array, "*s 3"]:
     """Unit vector n(theta, phi) pointing to the source (polar angle theta, azimuth phi, rad)."""
     st = jnp.sin(theta)
@@ -120,21 +103,6 @@ def polarization_axes(theta, phi, psi):
     return x_ax, y_ax
 
 
-def _arm_dot(det: Detector, angle, v, cos_lam, sin_lam):
-    """arm . v for the arm at `angle` [rad] north of east, v of shape (*s, 3), at the
-    site's rotation angle lambda (its cosine and sine, shape *t).
-
-    The arm is cos(angle) e_E + sin(angle) e_N with e_E = (-sin lambda, cos lambda, 0) and
-    e_N = (-sin b cos lambda, -sin b sin lambda, cos b) (b the latitude), so the projection
-    is p sin lambda + q cos lambda + r with p, q, r of the source alone: per time, two
-    multiply-adds instead of two 3-vectors and their dot product.
-    """
-    cg, sg = jnp.cos(angle), jnp.sin(angle)
-    cb, sb = jnp.cos(det.latitude), jnp.sin(det.latitude)
-    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
-    return (-cg * v0 - sg * sb * v1) * sin_lam + (cg * v1 - sg * sb * v0) * cos_lam + sg * cb * v2
-
-
 @jit_when_concrete
 def antenna_pattern(
     det: Detector,
@@ -149,19 +117,14 @@ def antenna_pattern(
     at many times (a frequency grid) costs one set of polarization axes.
 
     Uses F+ = (X.D.X - Y.D.Y) and Fx = 2 X.D.Y, which is D : e+ and D : ex written with
-    the arm projections (l.X etc.), each linear in the cosine and sine of the site's
-    rotation angle (`_arm_dot`): no 3x3 tensor or 3-vector per time. On 256 ET+CE events
-    at 201 frequencies this is ~3x faster than projecting the arm vectors of `arm_vectors`
-    (the same numbers to ~1e-16; tested against `detector_tensor`).
+    the arm projections (l.X etc.), avoiding any 3x3 tensor per frequency.
     """
     x_ax, y_ax = polarization_axes(
         *jnp.broadcast_arrays(*(jnp.asarray(a, dtype=float) for a in (theta, phi, psi)))
     )
-    lam = det.longitude + OMEGA_EARTH_RAD_S * jnp.asarray(t)
-    cl, sl = jnp.cos(lam), jnp.sin(lam)
-    g2 = det.gamma + det.zeta
-    lx, ly = _arm_dot(det, det.gamma, x_ax, cl, sl), _arm_dot(det, det.gamma, y_ax, cl, sl)
-    mx, my = _arm_dot(det, g2, x_ax, cl, sl), _arm_dot(det, g2, y_ax, cl, sl)
+    l_arm, m_arm = arm_vectors(det, t)
+    lx, ly = jnp.sum(l_arm * x_ax, -1), jnp.sum(l_arm * y_ax, -1)
+    mx, my = jnp.sum(m_arm * x_ax, -1), jnp.sum(m_arm * y_ax, -1)
     f_plus = 0.5 * (lx**2 - ly**2 - mx**2 + my**2)
     f_cross = lx * ly - mx * my
     return f_plus, f_cross

@@ -25,7 +25,7 @@ from jaxtyping import Array, ArrayLike, Float
 from jaxsiren._checks import check_range
 from jaxsiren._compile import jit_when_concrete
 from jaxsiren.constants import EULER_GAMMA, MPC_S, MSUN_S
-from jaxsiren.gw.detectors import Detector, antenna_pattern, arrival_delay
+from jaxsiren.gw.detectors import Detector, antenna_pattern, position, source_direction
 
 # The nine parameters in the paper's order (Sec. 2.2).
 PARAMETER_NAMES = ("tc", "phic", "mc", "eta", "theta", "phi", "psi", "v", "dl")
@@ -172,7 +172,7 @@ def strain_phase(ev: SourceParams, det: Detector, f: Float[ArrayLike, "*f"], ear
     """
     f = jnp.asarray(f)
     t = observation_time(ev, f, earth_rotation)
-    delay = arrival_delay(det, ev.theta, ev.phi, t)
+    delay = jnp.sum(source_direction(ev.theta, ev.phi) * position(det, t), axis=-1)
     return 2.0 * jnp.pi * f * (ev.tc - delay) - jnp.pi / 4.0 - 2.0 * ev.phic + pn_phase(ev.mc, ev.eta, f)
 
 
