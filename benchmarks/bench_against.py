@@ -14,14 +14,19 @@ tree's root (``python {tree}/benchmarks/bench_fisher.py``), ``{out}`` a fresh em
 folder per run. Each tree has its own JAXSIREN_CACHE_DIR for the whole session, so
 compiled programs of one never serve the other: with ``--warm`` each tree runs the command
 once, untimed, before the rounds (a warm cache, as a user's second run); with ``--cold``
-every run starts from an empty cache.
+every run starts from an empty cache. The test suite's conftest uses a JAXSIREN_CACHE_DIR
+it finds, so time the suite with ``--cold`` when it runs more than one round (CI's cold
+cache each time).
 
-Prints one JSON line per run (wall seconds, CPU seconds of the command and its children,
-peak RSS of the largest) and a summary line per tree; exits non-zero if any run fails.
+Prints one JSON line per run (wall seconds; CPU seconds and peak RSS of the command, its
+children included, from `os.wait4`) and a summary line per tree with the ratio of its
+median wall time to the reference's; a run that fails stops it with its log's tail.
 
 Usage:
     python benchmarks/bench_against.py --ref 23aa427 --warm --rounds 2 -- \\
         python -m jaxsiren.cli --quiet reproduce --fast --out {out}
+    python benchmarks/bench_against.py --ref 23aa427 --cold --rounds 1 -- \\
+        python -m pytest -q -n 2 --dist loadfile -p no:cacheprovider {tree}/tests
 """
 
 import argparse
