@@ -18,9 +18,11 @@ every run starts from an empty cache. The test suite's conftest uses a JAXSIREN_
 it finds, so time the suite with ``--cold`` when it runs more than one round (CI's cold
 cache each time).
 
-Prints one JSON line per run (wall seconds; CPU seconds and peak RSS of the command, its
-children included, from `os.wait4`) and a summary line per tree with the ratio of its
-median wall time to the reference's; a run that fails stops it with its log's tail.
+Prints one JSON line per run: wall seconds; CPU seconds and peak RSS of the command, its
+children included, from `os.wait4`; and under "output" the command's own last line when
+that is a JSON object (the benchmark scripts' figures). Then a summary line per tree with
+the ratio of its median wall time to the reference's. A run that fails stops it, with
+the tail of its log.
 
 Usage:
     python benchmarks/bench_against.py --ref 23aa427 --warm --rounds 2 -- \\
@@ -64,11 +66,17 @@ def run_once(command: list[str], tree: Path, env: dict, scratch: Path) -> dict:
     shutil.rmtree(out, ignore_errors=True)
     if child.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)} exited {child.returncode}:\n{log.read_text()[-3000:]}")
-    return {
+    record = {
         "wall_s": round(wall, 2),
         "cpu_s": round(usage.ru_utime + usage.ru_stime, 2),
         "peak_rss_mb": round(usage.ru_maxrss / 1024.0),
     }
+    last = (log.read_text().strip().splitlines() or [""])[-1]
+    try:  # a benchmark script's own figures: its last line, when that is a JSON object
+        figures = json.loads(last)
+    except ValueError:
+        return record
+    return {**record, "output": figures} if isinstance(figures, dict) else record
 
 
 def main() -> int:
