@@ -93,17 +93,18 @@ def main() -> int:
         parser.error("give the command to time after --")
     if args.rounds < 1:
         parser.error(f"--rounds must be >= 1, got {args.rounds}")
-    ref = _git("rev-parse", "--short", args.ref)
+    ref = _git("rev-parse", "--short", args.ref) + " (ref)"  # distinct even when it is HEAD
     head = _git("rev-parse", "--short", "HEAD") + ("+changes" if _git("status", "--porcelain") else "")
     scratch = Path(tempfile.mkdtemp(prefix="bench-against-"))
-    ref_tree = scratch / f"ref-{ref}"
-    _git("worktree", "add", "--detach", "--force", str(ref_tree), ref)
+    ref_tree = scratch / "ref"
+    _git("worktree", "add", "--detach", "--force", str(ref_tree), args.ref)
     try:
         trees = {ref: ref_tree, head: REPO}
         envs = {}
         for name, tree in trees.items():
-            env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")])}
-            env["JAXSIREN_CACHE_DIR"] = str(scratch / f"cache-{name}")
+            path = [str(tree), *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+            env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
+            env["JAXSIREN_CACHE_DIR"] = str(scratch / f"cache-{'ref' if tree == ref_tree else 'candidate'}")
             envs[name] = env
             if args.warm:
                 run_once(command, tree, env, scratch)
