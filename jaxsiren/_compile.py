@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsiren._checks import all_concrete
+from jaxsiren._program_store import NOT_STORED, active_store
 
 CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 QUICK_CPU_COMPILER_OPTIONS = {**CPU_COMPILER_OPTIONS, "xla_backend_optimization_level": 0}
@@ -56,7 +57,9 @@ def jit(fun=None, *, quick: bool = False, **jit_kwargs):
     Usable as ``@jit`` or ``jit(fun)``. The backend is looked up at the first call, not at
     import (looking it up would start JAX's runtime). Called inside a caller's trace (its
     `jit` or `grad`), where JAX accepts no compile options on a nested jit, it is plain
-    `eqx.filter_jit`: the caller's top-level program is what gets compiled.
+    `eqx.filter_jit`: the caller's top-level program is what gets compiled. Inside a
+    `jaxsiren._program_store.program_store` block (the CLI's) a call on values runs the
+    program's stored executable, tracing nothing.
     """
     if fun is None:
         return functools.partial(jit, quick=quick, **jit_kwargs)
@@ -64,7 +67,13 @@ def jit(fun=None, *, quick: bool = False, **jit_kwargs):
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        options = compiler_options(quick) if all_concrete((args, kwargs)) else {}
+        concrete = all_concrete((args, kwargs))
+        options = compiler_options(quick) if concrete else {}
+        store = active_store() if concrete and not jit_kwargs else None
+        if store is not None:
+            out = store.call(fun, options, args, kwargs)
+            if out is not NOT_STORED:
+                return out
         key = tuple(sorted(options.items()))
         if key not in versions:
             extra = {"compiler_options": options} if options else {}

@@ -341,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-compile-cache",
         action="store_true",
-        help="do not use the persistent compilation cache ($JAXSIREN_CACHE_DIR or ~/.cache/jaxsiren/jax)",
+        help="use neither the compilation cache nor stored programs ($JAXSIREN_CACHE_DIR, ~/.cache/jaxsiren)",
     )
     p.add_argument(
         "--distributed",
@@ -471,9 +471,15 @@ def compile_cache(path: Path | None = None):
     `main` (a notebook, a test) gets its process back as it was: its later programs are not
     written to the cache (computing a program's cache key and storing it cost time). JAX
     decides once per process whether the cache is on, at its first compile; the reset on
-    entry makes it decide again, so the cache works in a process that compiled before."""
+    entry makes it decide again, so the cache works in a process that compiled before.
+
+    jaxsiren's own programs are also kept whole, traced and lowered, in ``PATH/programs``
+    (`jaxsiren._program_store`): a warm run reads their executables back without tracing
+    them again."""
     import jax
     from jax.experimental.compilation_cache import compilation_cache
+
+    from jaxsiren._program_store import program_store
 
     path = compile_cache_dir() if path is None else Path(path)
     path.mkdir(parents=True, exist_ok=True)
@@ -487,7 +493,8 @@ def compile_cache(path: Path | None = None):
     for name, value in options.items():
         jax.config.update(name, value)
     try:
-        yield path
+        with program_store(path / "programs"):
+            yield path
     finally:
         for name, value in before.items():
             jax.config.update(name, value)

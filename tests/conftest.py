@@ -74,6 +74,34 @@ def net_etce():
     return js.network("ET+CE")
 
 
+@pytest.fixture(scope="session")
+def pool_with_z(cosmo):
+    """Redshifts and 2,000 BNS events at them (sky, t_c over a sidereal day, near face-on)."""
+    import numpy as np
+
+    import jaxsiren as js
+
+    rng = np.random.default_rng(11)
+    n = 2000
+    z = rng.uniform(0.05, 3.0, n)
+    return z, js.SourceParams(
+        mc=1.2 * (1 + z),
+        eta=np.full(n, 0.2495),
+        dl=np.asarray(js.luminosity_distance(cosmo, z)),
+        theta=np.arccos(rng.uniform(-1, 1, n)),
+        phi=rng.uniform(0, 2 * np.pi, n),
+        psi=rng.uniform(0, np.pi, n),
+        v=1 - np.abs(rng.normal(0, 0.05, n)),
+        tc=rng.uniform(0, 86164.0, n),
+        phic=rng.uniform(0, 2 * np.pi, n),
+    )
+
+
+@pytest.fixture(scope="session")
+def pool(pool_with_z):
+    return pool_with_z[1]
+
+
 def pytest_configure(config):
     if not _runs_no_tests(config):
         _start_jax()

@@ -15,24 +15,6 @@ import jaxsiren as js
 from jaxsiren._chunks import as_traced
 
 
-@pytest.fixture(scope="module")
-def pool(cosmo):
-    rng = np.random.default_rng(11)
-    n = 2000
-    z = rng.uniform(0.05, 3.0, n)
-    return js.SourceParams(
-        mc=1.2 * (1 + z),
-        eta=np.full(n, 0.2495),
-        dl=np.asarray(js.luminosity_distance(cosmo, z)),
-        theta=np.arccos(rng.uniform(-1, 1, n)),
-        phi=rng.uniform(0, 2 * np.pi, n),
-        psi=rng.uniform(0, np.pi, n),
-        v=1 - np.abs(rng.normal(0, 0.05, n)),
-        tc=rng.uniform(0, 86164.0, n),
-        phic=rng.uniform(0, 2 * np.pi, n),
-    )
-
-
 def take(pool, a, b):
     return jax.tree.map(lambda x: x[a:b], pool)
 
