@@ -97,12 +97,13 @@ class ProgramStore:
         impls = tuple(_key_impl(x) for x in leaves)
         leaves = [_raw(x, impl) for x, impl in zip(leaves, impls, strict=True)]
         avals = tuple(
-            (np.shape(x), str(x.dtype), bool(getattr(x, "weak_type", False)), impl)
+            (np.shape(x), x.dtype, bool(getattr(x, "weak_type", False)), impl)
             for x, impl in zip(leaves, impls, strict=True)
         )
         options_key = tuple(sorted(options.items()))
         try:
-            memo = (fun, options_key, in_tree, static_tree, tuple(static_leaves), avals, _config_key())
+            config = _config_values()
+            memo = (fun, options_key, in_tree, static_tree, tuple(static_leaves), avals, config)
             entry = self._programs.get(memo)
         except TypeError:  # an unhashable static leaf: no program key (eqx.filter_jit needs one too)
             self.skipped["unhashable static argument"] += 1
@@ -111,16 +112,18 @@ class ProgramStore:
             entry = self._programs[memo] = self._entry(fun, options, in_tree, static, leaves, avals)
         if entry is NOT_STORED:
             return NOT_STORED
-        executable, out_tree = entry
-        return jax.tree.unflatten(out_tree, executable(*leaves))
+        executable, out_tree, out_static = entry
+        return eqx.combine(jax.tree.unflatten(out_tree, executable(*leaves)), out_static)
 
     def _entry(self, fun, options, in_tree, static, leaves, avals):
-        """(executable, out treedef) from disk, or compiled and written; None if not storable."""
+        """(executable, out treedef) from disk, or compiled (and written if it can be), or
+        `NOT_STORED`."""
         try:
             paths = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(
                 jax.tree.unflatten(in_tree, range(len(leaves))))[0]]  # fmt: skip
+            shapes = [(shape, str(dtype), weak, impl) for shape, dtype, weak, impl in avals]
             signature = pickle.dumps(
-                (fun.__module__, fun.__qualname__, sorted(options.items()), static, paths, avals),
+                (fun.__module__, fun.__qualname__, sorted(options.items()), static, paths, shapes),
                 protocol=5,
             )
         except Exception:  # a static argument that does not pickle
@@ -138,8 +141,10 @@ class ProgramStore:
         def flat(*xs):
             xs = [_typed(x, impl) for x, impl in zip(xs, impls, strict=True)]
             call_args, call_kwargs = eqx.combine(jax.tree.unflatten(in_tree, xs), static)
-            out_leaves, out_tree = jax.tree.flatten(fun(*call_args, **call_kwargs))
-            out_box.append(out_tree)
+            # Non-array outputs are returned as they are, as `eqx.filter_jit` does.
+            out_dynamic, out_static = eqx.partition(fun(*call_args, **call_kwargs), eqx.is_array)
+            out_leaves, out_tree = jax.tree.flatten(out_dynamic)
+            out_box.append((out_tree, out_static))
             return out_leaves
 
         # The program's name carries the key, so JAX's own cache holds it under this key
@@ -151,13 +156,13 @@ class ProgramStore:
             self.skipped["does not lower as a flat program"] += 1
             return NOT_STORED
         executable, fresh = _compile_fresh(lowered)
-        out_tree = out_box[-1]
+        out_tree, out_static = out_box[-1]
         reason = _unstorable(lowered, fresh)
         if reason:
             self.skipped[reason] += 1  # used in this process only
         else:
-            self._write(path, executable, out_tree)
-        return executable, out_tree
+            self._write(path, executable, out_tree, out_static)
+        return executable, out_tree, out_static
 
     def _read(self, path: Path):
         if not path.is_file():
@@ -166,20 +171,22 @@ class ProgramStore:
 
         _prepare_custom_calls()
         try:
-            payload, in_tree, out_tree, skeleton = pickle.loads(zlib.decompress(path.read_bytes()))
-            executable = serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
-            return executable, jax.tree.structure(skeleton)
+            record = pickle.loads(zlib.decompress(path.read_bytes()))
+            payload, in_tree, flat_out_tree, skeleton, out_static = record
+            executable = serialize_executable.deserialize_and_load(payload, in_tree, flat_out_tree)
+            return executable, jax.tree.structure(skeleton), out_static
         except Exception:  # unreadable, truncated or from another build: compile it again
             return None
 
-    def _write(self, path: Path, executable, out_tree) -> None:
+    def _write(self, path: Path, executable, out_tree, out_static) -> None:
         from jax.experimental import serialize_executable
 
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
         try:
             payload, in_tree, flat_out_tree = serialize_executable.serialize(executable)
-            skeleton = jax.tree.unflatten(out_tree, [0] * out_tree.num_leaves)
-            blob = zlib.compress(pickle.dumps((payload, in_tree, flat_out_tree, skeleton), protocol=5), 1)
+            skeleton = jax.tree.unflatten(out_tree, [0] * out_tree.num_leaves)  # pickles; a treedef may not
+            record = (payload, in_tree, flat_out_tree, skeleton, out_static)
+            blob = zlib.compress(pickle.dumps(record, protocol=5), 1)
             tmp.write_bytes(blob)
             os.replace(tmp, path)  # readers see a whole file or none
             self.stored += 1
@@ -271,16 +278,21 @@ def _typed(x, impl: str | None):
     return x if impl is None else jax.random.wrap_key_data(x, impl=impl)
 
 
-def _config_key() -> tuple:
+@functools.cache
+def _keyed_config() -> tuple[str, ...]:
+    """Names of the JAX options that key a program (all but caching and logging)."""
     return tuple(
-        (name, repr(value))
-        for name, value in sorted(jax.config.values.items())
-        if not any(part in name for part in _UNKEYED_CONFIG)
+        name for name in sorted(jax.config.values) if not any(part in name for part in _UNKEYED_CONFIG)
     )
 
 
+def _config_values() -> tuple:
+    values = jax.config.values  # (a new dict at each access)
+    return tuple(values[name] for name in _keyed_config())
+
+
 def _config_key_bytes() -> bytes:
-    return repr(_config_key()).encode()
+    return repr(list(zip(_keyed_config(), _config_values(), strict=True))).encode()
 
 
 _WORLD: list[bytes] = []

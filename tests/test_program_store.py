@@ -17,6 +17,7 @@ import pytest
 
 import jaxsiren as js
 from jaxsiren import _program_store, cli
+from jaxsiren._compile import jit
 from jaxsiren.analysis.inference import subset_errors
 
 EVENTS = 8
@@ -127,3 +128,20 @@ def test_programs_no_other_process_can_run_are_not_written():
     assert "callback" in _program_store._unstorable(with_callback, fresh=True)
     assert "PRNG" in _program_store._unstorable(jax.jit(jax.random.split).lower(key), fresh=True)
     assert _program_store._unstorable(jax.jit(lambda x: 2 * x).lower(1.0), fresh=True) == ""
+
+
+@jit
+def _with_static_outputs(x, n: int):
+    return {"twice": 2 * x, "n": n, "label": "twice"}
+
+
+def test_non_array_outputs_come_back_as_they_are(tmp_path):
+    # As from eqx.filter_jit: a Python int or string among the outputs is not made an array.
+    x = np.arange(3.0)
+    plain = _with_static_outputs(x, 4)
+    for _ in range(2):  # compiled and written, then read back by a new store
+        with _program_store.program_store(tmp_path) as store:
+            out = _with_static_outputs(x, 4)
+        assert out["n"] == 4 and type(out["n"]) is int and out["label"] == "twice"
+        np.testing.assert_array_equal(out["twice"], plain["twice"])
+    assert store.loaded == 1
