@@ -12,7 +12,7 @@ trace would give:
 - its arguments' static part (`eqx.partition` by `eqx.is_array`, pickled) and each array
   leaf's path, shape, dtype and weak type;
 - the program's world: every file of the jaxsiren package, the versions of Python and of
-  every library a trace runs (jax, jaxlib, numpy, equinox, blackjax, tinygp, optimistix),
+  every library a trace runs (`LIBRARIES`),
   JAX's configuration (float64 and the rest), $XLA_FLAGS, the backend and its device, and
   the host CPU's model and instruction-set flags (an executable is machine code).
 
@@ -21,11 +21,16 @@ the key cannot see is code changed at run time (a monkeypatched function): run s
 without the store (``jaxsiren --no-compile-cache``). Loading an executable runs code from
 the file: the store is for a user's own cache folder, never for files from elsewhere.
 
-Only `ProgramStore.call` of the CLI's `program_store` block uses it (an entry point's
-choice, like JAX's own cache; the library never turns it on), on one device and one
-process; a program that cannot be stored (a function defined inside another, a static
-argument that does not pickle, constants XLA cannot serialise) runs as it would without
-the store. Results are bit for bit those of the same program traced afresh (tested).
+Only calls inside a `program_store` block (the CLI's `compile_cache`; an entry point's
+choice, like JAX's own cache: the library never opens one) use it, on one device and one
+process. PRNG keys go in as their raw data. A call that cannot use it (a function defined
+inside another, a static argument that does not pickle or hash) runs as it would without
+the store; a program that compiles but cannot be written (PRNG keys among its outputs, a
+host callback, an executable JAX read from its own cache, which serialises without its
+machine code) is used in this process only. Non-array outputs come back as they are, as
+from `eqx.filter_jit`. Results are bit for bit those of the same program traced afresh
+(tests/test_program_store.py, in a fresh process). The first compile registers a JAX
+monitoring listener that counts JAX's cache hits (`_compile_fresh`).
 """
 
 import collections
@@ -46,7 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-LIBRARIES = ("jax", "jaxlib", "numpy", "equinox", "blackjax", "tinygp", "optimistix")
+LIBRARIES = ("jax", "jaxlib", "numpy", "equinox", "jaxtyping", "blackjax", "tinygp", "optimistix")
 """Distributions whose code runs while a jaxsiren program is traced (their versions key it)."""
 _UNKEYED_CONFIG = ("compilation_cache", "persistent_cache", "log_compiles", "explain_cache_misses")
 """JAX options about caching and logging, which change no program (left out of the key)."""
