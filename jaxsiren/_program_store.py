@@ -11,12 +11,14 @@ trace would give:
 - the function (module and qualified name) and its compile options;
 - its arguments' static part (`eqx.partition` by `eqx.is_array`, pickled) and each array
   leaf's path, shape, dtype and weak type;
-- the program's world: every file of the jaxsiren package, the versions of Python and of
-  every library a trace runs (`LIBRARIES`),
-  JAX's configuration (float64 and the rest), $XLA_FLAGS, the backend and its device, and
-  the host CPU's model and instruction-set flags (an executable is machine code).
+- the program's world: every file of the jaxsiren package (Python files by their syntax
+  tree without docstrings, `_file_digest`), the versions of Python and of every library a
+  trace runs (`LIBRARIES`), JAX's configuration (float64 and the rest), $XLA_FLAGS, the
+  backend and its device, and the host CPU's model and instruction-set flags (an
+  executable is machine code).
 
-A changed source file, library, flag or machine is a new key, never a stale program. What
+A changed line of code, library, flag or machine is a new key, never a stale program; an
+edited comment or docstring keeps the stored programs. What
 the key cannot see is code changed at run time (a monkeypatched function): run such code
 without the store (``jaxsiren --no-compile-cache``). Loading an executable runs code from
 the file: the store is for a user's own cache folder, never for files from elsewhere.
@@ -33,6 +35,7 @@ from `eqx.filter_jit`. Results are bit for bit those of the same program traced 
 monitoring listener that counts JAX's cache hits (`_compile_fresh`).
 """
 
+import ast
 import collections
 import contextlib
 import contextvars
@@ -310,7 +313,7 @@ def _world() -> bytes:
         package = Path(__file__).parent
         for path in sorted(package.rglob("*")):
             if path.is_file() and "__pycache__" not in path.parts:
-                h.update(str(path.relative_to(package)).encode() + b"\0" + path.read_bytes())
+                h.update(str(path.relative_to(package)).encode() + b"\0" + _file_digest(path))
         for name in LIBRARIES:
             try:
                 h.update(f"{name}={importlib.metadata.version(name)};".encode())
@@ -324,6 +327,34 @@ def _world() -> bytes:
         )  # fmt: skip
         _WORLD.append(h.digest())
     return _WORLD[0]
+
+
+def _file_digest(path: Path) -> bytes:
+    """A package file's digest; for Python source, of its syntax tree without docstrings.
+
+    Comments, docstrings and layout change no program, so editing them keeps the stored
+    programs (line numbers appear only in a program's debug metadata). Anything else in a
+    module (code, constants, string literals that are not docstrings) changes the digest.
+    A file that does not parse is taken byte for byte.
+    """
+    data = path.read_bytes()
+    if path.suffix != ".py":
+        return hashlib.sha256(data).digest()
+    try:
+        tree = ast.parse(data)
+    except (SyntaxError, ValueError):
+        return hashlib.sha256(data).digest()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+    return hashlib.sha256(ast.dump(tree, include_attributes=False).encode()).digest()
 
 
 def _cpu_model_and_flags() -> str:

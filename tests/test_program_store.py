@@ -145,3 +145,19 @@ def test_non_array_outputs_come_back_as_they_are(tmp_path):
         assert out["n"] == 4 and type(out["n"]) is int and out["label"] == "twice"
         np.testing.assert_array_equal(out["twice"], plain["twice"])
     assert store.loaded == 1
+
+
+def test_only_code_changes_the_digest_of_a_source_file(tmp_path):
+    path = tmp_path / "m.py"
+
+    def digest(text):
+        path.write_text(text)
+        return _program_store._file_digest(path)
+
+    base = digest('"""Doc."""\nX = 1.0  # a comment\n\n\ndef f(x):\n    """Doc."""\n    return X * x\n')
+    # Docstrings, comments and blank lines change no program ...
+    assert digest('"""Other."""\nX = 1.0\ndef f(x):\n    """Other doc."""\n    return X * x\n') == base
+    # ... code, constants and strings that are not docstrings do.
+    assert digest('"""Doc."""\nX = 2.0\ndef f(x):\n    return X * x\n') != base
+    assert digest('"""Doc."""\nX = 1.0\ndef f(x):\n    return X + x\n') != base
+    assert digest('"""Doc."""\nX = 1.0\ndef f(x):\n    y = "text"\n    return X * x\n') != base
