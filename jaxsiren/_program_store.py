@@ -18,9 +18,9 @@ trace would give:
   executable is machine code).
 
 A changed line of code, library, flag or machine is a new key, never a stale program; an
-edited comment or docstring keeps the stored programs. What
-the key cannot see is code changed at run time (a monkeypatched function): run such code
-without the store (``jaxsiren --no-compile-cache``). Loading an executable runs code from
+edited comment or docstring keeps the stored programs. What the key cannot see is code
+changed at run time (a monkeypatched function): run such code without the store
+(``jaxsiren --no-compile-cache``). Loading an executable runs code from
 the file: the store is for a user's own cache folder, never for files from elsewhere.
 
 Only calls inside a `program_store` block (the CLI's `compile_cache`; an entry point's
@@ -87,7 +87,7 @@ class ProgramStore:
     def __init__(self, folder):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
-        self._programs: dict = {}  # in-process: (function, signature) -> (executable, out treedef)
+        self._programs: dict = {}  # in-process: call signature -> `_entry`'s result
         self.loaded = self.stored = 0  # programs read back from disk / written this process
         self.skipped: collections.Counter = collections.Counter()  # why calls ran without the store
 
@@ -117,15 +117,15 @@ class ProgramStore:
             self.skipped["unhashable static argument"] += 1
             return NOT_STORED
         if entry is None:
-            entry = self._programs[memo] = self._entry(fun, options, in_tree, static, leaves, avals)
+            entry = self._programs[memo] = self._entry(fun, options, in_tree, static, leaves, avals, config)
         if entry is NOT_STORED:
             return NOT_STORED
         executable, out_tree, out_static = entry
         return eqx.combine(jax.tree.unflatten(out_tree, executable(*leaves)), out_static)
 
-    def _entry(self, fun, options, in_tree, static, leaves, avals):
-        """(executable, out treedef) from disk, or compiled (and written if it can be), or
-        `NOT_STORED`."""
+    def _entry(self, fun, options, in_tree, static, leaves, avals, config):
+        """(executable, output treedef, output's static part), read from disk or compiled
+        (and written if it can be), or `NOT_STORED`."""
         try:
             paths = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(
                 jax.tree.unflatten(in_tree, range(len(leaves))))[0]]  # fmt: skip
@@ -137,7 +137,8 @@ class ProgramStore:
         except Exception:  # a static argument that does not pickle
             self.skipped["static argument does not pickle"] += 1
             return NOT_STORED
-        key = hashlib.sha256(_world() + _config_key_bytes() + signature).hexdigest()
+        config_bytes = repr(list(zip(_keyed_config(), config, strict=True))).encode()
+        key = hashlib.sha256(_world() + config_bytes + signature).hexdigest()
         path = self.folder / f"{key}.bin"
         entry = self._read(path)
         if entry is not None:
@@ -299,34 +300,26 @@ def _config_values() -> tuple:
     return tuple(values[name] for name in _keyed_config())
 
 
-def _config_key_bytes() -> bytes:
-    return repr(list(zip(_keyed_config(), _config_values(), strict=True))).encode()
-
-
-_WORLD: list[bytes] = []
-
-
+@functools.cache
 def _world() -> bytes:
     """Digest of the package's files, the libraries' versions, $XLA_FLAGS, backend and CPU."""
-    if not _WORLD:
-        h = hashlib.sha256()
-        package = Path(__file__).parent
-        for path in sorted(package.rglob("*")):
-            if path.is_file() and "__pycache__" not in path.parts:
-                h.update(str(path.relative_to(package)).encode() + b"\0" + _file_digest(path))
-        for name in LIBRARIES:
-            try:
-                h.update(f"{name}={importlib.metadata.version(name)};".encode())
-            except importlib.metadata.PackageNotFoundError:
-                h.update(f"{name}=none;".encode())
-        device = jax.devices()[0]
-        h.update(
-            repr((sys.version, platform.machine(), platform.processor(), os.environ.get("XLA_FLAGS"),
-                  device.platform, device.device_kind, device.client.platform_version,
-                  _cpu_model_and_flags())).encode()
-        )  # fmt: skip
-        _WORLD.append(h.digest())
-    return _WORLD[0]
+    h = hashlib.sha256()
+    package = Path(__file__).parent
+    for path in sorted(package.rglob("*")):
+        if path.is_file() and "__pycache__" not in path.parts:
+            h.update(str(path.relative_to(package)).encode() + b"\0" + _file_digest(path))
+    for name in LIBRARIES:
+        try:
+            h.update(f"{name}={importlib.metadata.version(name)};".encode())
+        except importlib.metadata.PackageNotFoundError:
+            h.update(f"{name}=none;".encode())
+    device = jax.devices()[0]
+    h.update(
+        repr((sys.version, platform.machine(), platform.processor(), os.environ.get("XLA_FLAGS"),
+              device.platform, device.device_kind, device.client.platform_version,
+              _cpu_model_and_flags())).encode()
+    )  # fmt: skip
+    return h.digest()
 
 
 def _file_digest(path: Path) -> bytes:
