@@ -119,8 +119,8 @@ def test_bad_inputs_name_the_parameter():
 
 def test_snr_is_a_quadratic_in_v(net_etce):
     """rho^2(v) = A (1+v^2)^2 + B v^2 exactly: the strain is (1+v^2) F+ + 2 i v Fx with real
-    patterns. The reconstruction from the SNRs at v = 0 and 1 matches direct SNRs at other
-    v to round-off (1e-10), so no term odd in v is missing."""
+    patterns. The reconstruction from `polarisation_snr2` (one pass) matches direct SNRs at
+    any v to round-off (1e-10), so no term odd in v is missing."""
     ev = js.SourceParams(*(np.full(5, x) for x in (1.4, 0.249, 3000.0, 1.1, 2.0, 0.4, 0.5, 1000.0, 0.3)))
     quad = rates.snr_quadratic(ev, net_etce)
     v = np.array([0.0, 0.13, 0.5, 0.77, 0.999])

@@ -44,6 +44,7 @@ SHARDED = textwrap.dedent(
         return float(np.max(np.abs(a - b).max(1) / np.abs(b).max(1)))
     batch = jax.tree.map(lambda x: np.resize(x, 512), one.params)  # the catalog's chunk program
     snr4, snr1 = js.snr(batch, net), js.snr(batch, net, devices=1)
+    pol4, pol1 = (np.stack(js.gw.network.polarisation_snr2(batch, net, devices=d), -1) for d in (None, 1))
     fim4, fim1 = js.fisher_matrix(ev, net), js.fisher_matrix(ev, net, devices=1)
     err4 = js.distance_error(fim4, ev.dl, ev.v, prior)
     err1 = js.distance_error(fim1, ev.dl, ev.v, prior, devices=1)
@@ -57,7 +58,8 @@ SHARDED = textwrap.dedent(
     value_grad = {d: sigma_h0(d) for d in (1, None)}
     print(json.dumps({
         "catalog_equal": cat_equal,
-        "snr": rel(snr4, snr1), "fisher": rel(fim4, fim1), "sigma": rel(err4.sigma, err1.sigma),
+        "snr": rel(snr4, snr1), "polarisations": rel(pol4, pol1), "fisher": rel(fim4, fim1),
+        "sigma": rel(err4.sigma, err1.sigma),
         "forecast": rel(value_grad[None][:, :1], value_grad[1][:, :1]),
         "grad": rel(value_grad[None][:, 1:], value_grad[1][:, 1:]),
         "snr_devices": len(snr4.sharding.device_set), "fisher_devices": len(fim4.sharding.device_set),
@@ -80,7 +82,7 @@ def test_four_devices_give_one_devices_results():
     # numbers are the same to the last bit in practice; 1e-12 (the bound) leaves
     # room for XLA fusing a per-device program differently, and nothing more.
     assert res["catalog_equal"], res
-    for key in ("snr", "fisher", "sigma", "forecast", "grad"):
+    for key in ("snr", "polarisations", "fisher", "sigma", "forecast", "grad"):
         assert res[key] <= 1e-12, (key, res)
     # Results stay sharded over the four devices until the caller gathers them.
     assert res["snr_devices"] == res["fisher_devices"] == 4 and res["one_device"] == 1

@@ -31,7 +31,7 @@ from jaxsiren._compile import jit
 from jaxsiren.analysis.inference import cosmology_fisher
 from jaxsiren.cosmology import Cosmology
 from jaxsiren.gw.fisher import fisher_matrix, invert_fisher
-from jaxsiren.gw.network import Network, snr
+from jaxsiren.gw.network import Network, polarisation_snr2
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
 from jaxsiren.sirens.population import (
@@ -68,18 +68,14 @@ def _bns_rate_per_yr(cosmo, pop, local_rate, n_z):
 
 
 def snr_quadratic(params, net: Network, **kw):
-    """(A, B) of each source with rho^2(v) = A (1+v^2)^2 + B v^2, from the SNRs at v = 0 and 1.
+    """(A, B) of each source with rho^2(v) = A (1+v^2)^2 + B v^2 (`polarisation_snr2`).
 
     Exact: the strain is A f^(-7/6) [(1+v^2) F+ + 2 i v Fx] with real patterns, so
-    |h|^2 has no term odd in v (tests check other v against direct SNRs). Two SNR passes
-    per source, the cost of a joint-rate estimate's selection.
+    |h|^2 has no term odd in v (tests check other v against direct SNRs). One pass over
+    the sources, the cost of a joint-rate estimate's selection.
     """
-
-    def rho2(v):
-        return np.asarray(snr(dataclasses.replace(params, v=np.full(np.shape(params.dl), v)), net, **kw)) ** 2
-
-    a = rho2(0.0)
-    return a, rho2(1.0) - 4.0 * a
+    plus, cross = polarisation_snr2(params, net, **kw)
+    return np.asarray(plus), 4.0 * np.asarray(cross)
 
 
 def snr_at(quad, v):

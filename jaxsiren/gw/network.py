@@ -307,3 +307,45 @@ def _snr_chunk(ev, shared):
     """(network SNR, SNR per detector) of a chunk, (chunk, 1 + n_det)."""
     rho2 = _snr2_chunk(ev, shared)
     return jnp.concatenate([jnp.sqrt(jnp.sum(rho2, axis=-1, keepdims=True)), jnp.sqrt(rho2)], axis=-1)
+
+
+def polarisation_snr2(
+    ev: SourceParams,
+    net: Network,
+    *,
+    earth_rotation: bool = True,
+    chunk_size: int = DEFAULT_CHUNK,
+    devices=None,
+) -> tuple[Float[Array, "*n"], Float[Array, "*n"]]:
+    """(P, X) of each event: its network SNR^2 at any inclination v = cos(iota) is
+    (1 + v^2)^2 P + 4 v^2 X (the field v of `ev` is not used).
+
+    Exact: the whitened envelope is a real amplitude times (1+v^2) F+ + 2 i v Fx with real
+    patterns, so |h|^2 has no cross term. P and X are the SNR^2 of the plus and cross parts,
+    from the envelope at v = 0 and v = 1 in one program (their patterns and amplitudes are
+    one computation), at about the cost of one `snr` pass instead of two.
+    """
+    require_x64("jaxsiren.polarisation_snr2")
+    if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
+        ev.validate()
+    flat, shape = as_batch(ev)
+    mesh = event_mesh(devices)
+    px = map_chunks(_polarisation_chunk, flat, (net, bool(earth_rotation)), int(chunk_size), mesh)
+    return tuple(to_device(px[:, k].reshape(shape), mesh) for k in range(2))
+
+
+def _polarisation_chunk(ev, shared):
+    """(P, X) of a chunk, (chunk, 2): plus part = envelope at v = 0, cross = (v=1 - 2 (v=0)) / 2."""
+    net, earth_rotation = shared
+    by_vmap = detectors_by_vmap(ev)
+
+    def one(e):
+        plus, both = (
+            whitened_strain(eqx.tree_at(lambda x: x.v, e, jnp.asarray(v, dtype=float)), net, earth_rotation,
+                            by_vmap, phase=False)
+            for v in (0.0, 1.0)
+        )  # fmt: skip
+        cross = 0.5 * (both - 2.0 * plus)
+        return jnp.stack([jnp.sum(h.real**2 + h.imag**2) for h in (plus, cross)])
+
+    return jax.vmap(one)(ev)
