@@ -193,3 +193,48 @@ def test_binning_is_exact_for_bins_without_spread():
         rd, rb = gp.reconstruct(dense, grid), gp.reconstruct(binned, grid)
         diffs.append(float(jnp.max(jnp.abs(rb.sigma_df / rd.sigma_df - 1))))
     assert diffs[0] < 1e-2 and 50 < diffs[0] / diffs[1] < 200, diffs
+
+
+@pytest.mark.parametrize("binned", [False, True])
+def test_training_likelihood_and_its_gradient(binned):
+    # The training objective's own derivative rule (gp._gaussian_nll) against autodiff
+    # through tinygp's Cholesky and against central differences, for value observations
+    # and for the binned method's value + slope observations (DerivativeKernel).
+    rng = np.random.default_rng(3)
+    z = np.sort(rng.uniform(0.0, 5.0, 120))
+    sig = 0.05 + 0.05 * rng.uniform(size=z.size)
+    y = smooth(z) + sig * rng.normal(size=z.size)
+    flags = None
+    if binned:
+        zb, yb, sb, fb = gp._observations(gp.bin_sirens(z, y, sig, 20))
+        z, y, sig, flags = (jnp.asarray(a) for a in (zb, yb, sb, fb))
+    z, y, sig = (jnp.asarray(a) for a in (z, y, sig))
+    p = jnp.array([0.2, 0.1])
+
+    @jax.jit
+    def ours(q):
+        return gp._training_nll(q[0], q[1], z, y, sig, "squared_exponential", flags)
+
+    @jax.jit
+    def tinygp_nll(q):
+        return -gp._build(q[0], q[1], z, sig, "squared_exponential", False, flags).log_probability(y)
+
+    # The value is the same formula as tinygp's: agreement to rounding (1e-12 relative).
+    np.testing.assert_allclose(float(ours(p)), float(tinygp_nll(p)), rtol=1e-12)
+    # The gradient is a difference of terms ~N apart from a cancellation (tr K^-1 dK
+    # against a^T dK a), computed once through an explicit inverse, once through
+    # Cholesky's adjoint: float64 rounding times cond(K) (~1e6 here) gives ~1e-10; 1e-8.
+    g = np.asarray(jax.grad(ours)(p))
+    np.testing.assert_allclose(g, np.asarray(jax.grad(tinygp_nll)(p)), rtol=1e-8)
+    # Forward mode (jacfwd) uses the same rule, its sums in another order: 1e-10. Central
+    # differences with h = 1e-5 have a truncation error ~h^2 |f'''| ~ 1e-9 and rounding
+    # ~1e-16 |f| / h ~ 1e-9: rtol 1e-6.
+    np.testing.assert_allclose(np.asarray(jax.jacfwd(ours)(p)), g, rtol=1e-10)
+    h = 1e-5
+    fd = [(float(ours(p + h * e)) - float(ours(p - h * e))) / (2 * h) for e in np.eye(2)]
+    np.testing.assert_allclose(g, fd, rtol=1e-6)
+    # And the derivative in the data, a = K^-1 y.
+    gy = jax.jit(jax.grad(gp._gaussian_nll, argnums=1))
+    cov = gp._prior_kernel(p[0], p[1], z, "squared_exponential", False, flags)
+    k = cov[0](cov[1], cov[1]) + jnp.diag(sig**2)
+    np.testing.assert_allclose(np.asarray(gy(k, y)), np.linalg.solve(np.asarray(k), np.asarray(y)), rtol=1e-8)
