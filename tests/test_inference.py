@@ -166,7 +166,7 @@ def test_kde_equals_scipy_gaussian_kde():
 
     # scipy's default bandwidth is Scott's, the kernel covariance n^(-1/3) times the
     # samples', as ours: the same function, summed another way (scipy solves with the
-    # covariance; we whiten and expand the square). Agreement 1e-9 relative where the
+    # covariance; we whiten and sum squared differences). Agreement 1e-9 relative where the
     # density is above 1e-6 of its peak; far out both sum exponentials below 1e-300 whose
     # rounding differs, which the cut leaves out.
     rng = np.random.default_rng(1)
