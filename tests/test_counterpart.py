@@ -131,6 +131,25 @@ def test_snr_is_a_quadratic_in_v(net_etce):
     )
 
 
+def test_polarisation_fisher_is_the_fisher_matrix(net_etce):
+    """The (d_L, v) block from the plus and cross SNR^2 (`polarisation_fisher`) against
+    `fisher_matrix` of the full strain, Earth rotation on, at inclinations from face-on
+    through edge-on to face-off: the same Gram matrix, so agreement to rounding (1e-12)."""
+    rng = np.random.default_rng(4)
+    n = 12
+    v = np.concatenate([[1.0, 0.0, -1.0], rng.uniform(-1.0, 1.0, n - 3)])
+    ev = js.SourceParams(mc=rng.uniform(1.2, 3.0, n), eta=rng.uniform(0.2, 0.25, n),
+                         dl=rng.uniform(100, 3e4, n), theta=np.arccos(rng.uniform(-1, 1, n)),
+                         phi=rng.uniform(0, 2 * np.pi, n),
+                         psi=rng.uniform(0, np.pi, n), v=v, tc=rng.uniform(0, 86164, n),
+                         phic=rng.uniform(0, 2 * np.pi, n))  # fmt: skip
+    plus, cross = js.gw.network.polarisation_snr2(ev, net_etce)
+    ours = np.asarray(js.gw.fisher.polarisation_fisher(plus, cross, ev.dl, ev.v))
+    full = np.asarray(js.fisher_matrix(ev, net_etce))
+    scale = np.abs(full).reshape(n, -1).max(1)[:, None, None]
+    np.testing.assert_array_less(np.abs(ours - full) / scale, 1e-12)
+
+
 def test_bns_rate_against_scipy(cosmo):
     """The all-sky rate's trapezoid (4001 points) against scipy.quad of the same integrand."""
     pop = js.Population(z_max=3.0)

@@ -30,7 +30,7 @@ from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
 from jaxsiren.analysis.inference import cosmology_fisher
 from jaxsiren.cosmology import Cosmology
-from jaxsiren.gw.fisher import fisher_matrix, invert_fisher
+from jaxsiren.gw.fisher import invert_fisher, polarisation_fisher
 from jaxsiren.gw.network import Network, polarisation_snr2
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
@@ -310,7 +310,9 @@ def joint_rates(
     v_hit = np.cos(iota_np[choice[hit]])
     ev = jax.tree.map(lambda x: x[hit], params)
     ev = dataclasses.replace(ev, v=v_hit)
-    fim = fisher_matrix(ev, network)
+    # The (d_L, v) Fisher at the drawn inclination from the SNR quadratic form already
+    # computed (A = plus, B = 4 cross): no second pass over the strains (`polarisation_fisher`).
+    fim = polarisation_fisher(quad[0][hit], quad[1][hit] / 4.0, ev.dl, ev.v)
     err = distance_error(fim, ev.dl, ev.v, prior)
     sigma = np.asarray(total_error(err.sigma, lensing_error(z[hit], ev.dl)))
     weight = w_src[hit] / w_src[hit].sum()
