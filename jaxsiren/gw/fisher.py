@@ -151,11 +151,11 @@ def polarisation_fisher(plus, cross, dl, v) -> Float[Array, "*n 2 2"]:
 
     The whitened envelope of a source is (d_L0/d_L) [(1+v^2) p + 2 i v x] over detectors
     and frequencies, with real vectors p and x (|p|^2 = plus, |x|^2 = cross, Earth
-    rotation included), and its Fisher matrix is the Gram matrix of the Jacobian in
-    (d_L, v). That Gram matrix sees p and x only through |p|^2, |x|^2 and Re(i p.x) = 0, so
-    the Jacobian of the two-component envelope (d_L0/d_L) [(1+v^2) sqrt(plus), 2 i v
-    sqrt(cross)], by `jax.jacfwd` as for the full strain, gives the same matrix (tested
-    against `fisher_matrix` to 1e-12): one pass over the sources' strains serves every
+    rotation included), and its Fisher matrix is the Gram matrix Re(J^H J) of the Jacobian
+    in (d_L, v). With g = (d_L0/d_L) [1+v^2, 2v], J = p dg_1 + i x dg_2, and since
+    Re(i p.x) = 0 that is dg^T diag(|p|^2, |x|^2) dg: the Jacobian dg of the two real
+    amplitudes, by `jax.jacfwd` as for the full strain, gives the same matrix (tested
+    against `fisher_matrix` to 1e-12). One pass over the sources' strains serves every
     inclination (`jaxsiren.analysis.rates.joint_rates` draws one per jet and instrument).
     """
     return _polarisation_fisher(*(jnp.asarray(x, dtype=float) for x in (plus, cross, dl, v)))
@@ -164,14 +164,12 @@ def polarisation_fisher(plus, cross, dl, v) -> Float[Array, "*n 2 2"]:
 @jit
 def _polarisation_fisher(plus, cross, dl, v):
     def one(p2, x2, d0, v0):
-        amp = jnp.stack([jnp.sqrt(p2), jnp.sqrt(x2)]).astype(complex)
-
-        def envelope(theta):
+        def amplitudes(theta):
             d, u = theta
-            return (d0 / d) * jnp.stack([(1.0 + u**2), 2j * u]) * amp
+            return (d0 / d) * jnp.stack([1.0 + u**2, 2.0 * u])
 
-        jac = jax.jacfwd(envelope)(jnp.stack([d0, v0]))
-        fim = jnp.real(jnp.conj(jac).T @ jac)
+        jac = jax.jacfwd(amplitudes)(jnp.stack([d0, v0]))  # (plus, cross) x (d_L, v)
+        fim = jac.T @ (jnp.stack([p2, x2])[:, None] * jac)
         return 0.5 * (fim + fim.T)
 
     return jax.vmap(one)(plus, cross, dl, v)
