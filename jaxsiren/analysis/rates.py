@@ -6,16 +6,18 @@ yr^-1]: the all-sky rate is R0 * int R_m(z)/R_m(0) dV_C/dz /(1+z) dz over (0, z_
 For N sources drawn from it (sky, masses, t_c, psi, phi_c; redshifts from a proposal
 tilted towards z = 0 and importance-weighted, `Z_TILT`), the inclination is not drawn
 but integrated on a grid: the network SNR is exactly a quadratic form in (1 + v^2, v)
-(the strain is (1+v^2) F+ h + 2 i v Fx h), so three SNR evaluations per source give
-rho(v) for every v. A source at node iota_j is then GW-detected if rho > rho_th and
-GRB-detected with `counterpart.detection_probability`; the joint fraction is the mean
-over sources of int sin(iota) P_GW P_GRB d(iota) on [0, pi/2] (face-off folded onto
-face-on), times the instrument's sky fraction and duty cycle.
+(the strain is (1+v^2) F+ h + 2 i v Fx h), so one pass over each source's strain (its
+plus and cross SNR^2, `polarisation_snr2`) gives rho(v) for every v. A source at node
+iota_j is then GW-detected if rho > rho_th and GRB-detected with
+`counterpart.detection_probability`; the joint fraction is the mean over sources of
+int sin(iota) P_GW P_GRB d(iota) on [0, pi/2] (face-off folded onto face-on), times the
+instrument's sky fraction and duty cycle.
 
 sigma(H0)/H0: each source gets one inclination drawn from its joint-detection weights,
-its (d_L, v) Fisher matrix, its d_L error under the implied prior, lensing added; the
-Lambda-CDM Fisher of the events, weighted by each source's joint-detection probability,
-is the information per joint event, so N events give sigma/sqrt(N).
+its (d_L, v) Fisher matrix (from the same plus and cross SNR^2: `polarisation_fisher`),
+its d_L error under the implied prior, lensing added; the Lambda-CDM Fisher of the
+events, weighted by each source's joint-detection probability, is the information per
+joint event, so N events give sigma/sqrt(N).
 """
 
 import dataclasses
@@ -177,7 +179,7 @@ class GWSelection:
     """The sources behind a joint-rate estimate and their SNR quadratic forms: what every
     jet and instrument of one network, population, cosmology and key share (`gw_selection`).
 
-    Two SNR passes over every source are the dearest part of `joint_rates`; computing them
+    The pass over every source's strain is the dearest part of `joint_rates`; computing it
     once per network instead of once per (jet, instrument) is what this is for.
     """
 
