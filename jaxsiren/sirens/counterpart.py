@@ -227,7 +227,7 @@ def _log_band_integral(jet, lo_kev, hi_kev, e_peak_kev, moment):
     # 1 keV-10 MeV) and neither overflows nor underflows, which is what logsumexp's max
     # guards against. The terms are added one node at a time, one elementwise loop over
     # the grid, where XLA's reduction of a short trailing axis made two passes: a
-    # joint-rate block's flux costs ~55 instead of 220 ms; the two agree to 1.3e-15
+    # joint-rate block's flux costs ~55 instead of 220 ms; the two agree to 1.8e-15
     # relative (z < 10, E_p 1e-3-1e5 keV).
     s = softness[..., 0]
     lead = per_node[..., 0] - energy[..., 0] * s
