@@ -3,6 +3,7 @@ implied inclination prior and catalogs that need a detected GRB."""
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -148,6 +149,57 @@ def test_polarisation_fisher_is_the_fisher_matrix(net_etce):
     full = np.asarray(js.fisher_matrix(ev, net_etce))
     scale = np.abs(full).reshape(n, -1).max(1)[:, None, None]
     np.testing.assert_array_less(np.abs(ours - full) / scale, 1e-12)
+
+
+def test_polarisation_gradients_and_inputs(net_etce):
+    """Gradients of `polarisation_fisher` (in all four inputs) and of `polarisation_snr2`
+    (in d_L and psi) against central differences; bad inputs are refused by name."""
+    from jaxsiren.gw.fisher import polarisation_fisher
+    from jaxsiren.gw.network import polarisation_snr2
+
+    # A rational function of its inputs: h = 1e-6 relative gives truncation ~1e-12 and
+    # rounding ~1e-10 relative; rtol 1e-7, and an absolute floor of 100x the differences'
+    # rounding (eps |f| / h) for derivatives near zero. v = 1 (face-on) included: no NaN.
+    def entries(x):
+        f = polarisation_fisher(x[0], x[1], x[2], x[3])
+        return f[0, 0] * 1e6 + f[0, 1] * 1e3 + f[1, 1]
+
+    # Inside the ranges, and at their edges (no cross response, face-on), where central
+    # differences in those two inputs would leave the ranges: only plus and d_L there.
+    for x0, ks in (
+        (np.array([400.0, 90.0, 2000.0, 0.4]), range(4)),
+        (np.array([400.0, 0.0, 2000.0, 1.0]), (0, 2)),
+    ):
+        g = np.asarray(jax.jit(jax.grad(entries))(jnp.asarray(x0)))
+        assert np.all(np.isfinite(g))
+        for k in ks:
+            h = 1e-6 * max(abs(x0[k]), 1.0)
+            e = np.eye(4)[k] * h
+            fd = (float(entries(x0 + e)) - float(entries(x0 - e))) / (2 * h)
+            floor = 100 * np.finfo(float).eps * abs(float(entries(x0))) / h
+            assert g[k] == pytest.approx(fd, rel=1e-7, abs=floor), k
+
+    ev = js.SourceParams(mc=1.8, eta=0.249, dl=3000.0, theta=1.1, phi=2.0, psi=0.4, v=0.5, tc=1000.0,
+                         phic=0.3)  # fmt: skip
+
+    def total(x):  # P + 3 X as a function of (d_L, psi)
+        plus, cross = polarisation_snr2(eqx.tree_at(lambda e: (e.dl, e.psi), ev, (x[0], x[1])), net_etce)
+        return plus + 3.0 * cross
+
+    x0 = np.array([3000.0, 0.4])
+    g = np.asarray(jax.jit(jax.grad(total))(jnp.asarray(x0)))
+    # P and X fall as 1/d_L^2 exactly: the d_L derivative is -2 (P + 3X) / d_L (rounding).
+    assert g[0] == pytest.approx(-2.0 * float(total(x0)) / x0[0], rel=1e-10)
+    # psi: h = 1e-4 rad, truncation ~h^2 ~ 1e-8 relative (the patterns are trigonometric).
+    fd = (float(total(x0 + [0.0, 1e-4])) - float(total(x0 - [0.0, 1e-4]))) / 2e-4
+    assert g[1] == pytest.approx(fd, rel=1e-6)
+
+    with pytest.raises(ValueError, match="dl"):
+        polarisation_fisher(1.0, 1.0, -5.0, 0.3)
+    with pytest.raises(ValueError, match="cross"):
+        polarisation_fisher(1.0, -1.0, 100.0, 0.3)
+    with pytest.raises(ValueError, match="v = cos"):
+        polarisation_fisher(1.0, 1.0, 100.0, 1.5)
 
 
 def test_bns_rate_against_scipy(cosmo):

@@ -17,10 +17,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from jaxsiren._checks import is_concrete, require_x64
-from jaxsiren._chunks import DEFAULT_CHUNK, as_input, event_mesh, map_chunks, to_device
+from jaxsiren._checks import check_range, require_x64
+from jaxsiren._chunks import DEFAULT_CHUNK, as_input, broadcast_flat, map_chunks, to_device
 from jaxsiren._compile import jit
-from jaxsiren.gw.network import Network, as_batch, detectors_by_vmap, whitened_strain
+from jaxsiren.gw.network import Network, detectors_by_vmap, map_events, whitened_strain
 from jaxsiren.gw.waveform import PARAMETER_NAMES, PHASE_FREE_FIELDS, SourceParams
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
@@ -135,13 +135,9 @@ def fisher_matrix(
     `jaxsiren._chunks.event_mesh`) shards the events over devices; the result is the same
     on any number of them and stays sharded over the event axis.
     """
-    require_x64("jaxsiren.fisher_matrix")
     wrt = _check_wrt(wrt)
-    if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
-        ev.validate()
-    flat, shape = as_batch(ev)
-    mesh = event_mesh(devices)
-    fim = map_chunks(_fisher_chunk, flat, (net, wrt, bool(earth_rotation)), int(chunk_size), mesh)
+    shared = (net, wrt, bool(earth_rotation))
+    fim, shape, mesh = map_events("jaxsiren.fisher_matrix", _fisher_chunk, ev, shared, chunk_size, devices)
     return to_device(fim.reshape(*shape, len(wrt), len(wrt)), mesh)
 
 
@@ -158,11 +154,22 @@ def polarisation_fisher(plus, cross, dl, v) -> Float[Array, "*n 2 2"]:
     against `fisher_matrix` to 1e-12). One pass over the sources' strains serves every
     inclination (`jaxsiren.analysis.rates.joint_rates` draws one per jet and instrument).
     """
-    return _polarisation_fisher(*(jnp.asarray(x, dtype=float) for x in (plus, cross, dl, v)))
+    require_x64("jaxsiren.polarisation_fisher")
+    for name, x, lo, lo_open in (("plus", plus, 0.0, False), ("cross", cross, 0.0, False),
+                                 ("dl [Mpc]", dl, 0.0, True)):  # fmt: skip
+        check_range(name, x, lo, jnp.inf, lo_open=lo_open, hi_open=True)
+    check_range("v = cos(iota)", v, -1.0, 1.0)
+    flat, shape = broadcast_flat([plus, cross, dl, v], [0, 0, 0, 0])
+    fim = map_chunks(_polarisation_fisher_chunk, tuple(flat), (), POLARISATION_CHUNK)
+    return to_device(fim.reshape(*shape, 2, 2), None)
 
 
-@jit
-def _polarisation_fisher(plus, cross, dl, v):
+POLARISATION_CHUNK = 4096
+"""Sources per compiled chunk of `polarisation_fisher` (a few numbers each): one program
+for any number of sources."""
+
+
+def _polarisation_fisher_chunk(values, _):
     def one(p2, x2, d0, v0):
         def amplitudes(theta):
             d, u = theta
@@ -172,7 +179,7 @@ def _polarisation_fisher(plus, cross, dl, v):
         fim = jac.T @ (jnp.stack([p2, x2])[:, None] * jac)
         return 0.5 * (fim + fim.T)
 
-    return jax.vmap(one)(plus, cross, dl, v)
+    return jax.vmap(one)(*values)
 
 
 class Inverse(eqx.Module):

@@ -275,6 +275,18 @@ def as_batch(ev: SourceParams) -> tuple[SourceParams, tuple[int, ...]]:
     return SourceParams(*flat), shape
 
 
+def map_events(who: str, program, ev: SourceParams, shared, chunk_size: int, devices):
+    """`program(chunk, shared)` over the events of `ev` (`jaxsiren._chunks.map_chunks`):
+    float64 checked for `who`, concrete inputs validated, fields broadcast and flattened.
+    Returns (per-event output with a leading event axis, the events' shape, the mesh)."""
+    require_x64(who)
+    if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
+        ev.validate()
+    flat, shape = as_batch(ev)
+    mesh = event_mesh(devices)
+    return map_chunks(program, flat, shared, int(chunk_size), mesh), shape, mesh
+
+
 def snr(
     ev: SourceParams,
     net: Network,
@@ -292,12 +304,9 @@ def snr(
     (default: every device JAX sees) shards the events over devices, with the same result
     on any number of them (`jaxsiren._chunks.event_mesh`).
     """
-    require_x64("jaxsiren.snr")
-    if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
-        ev.validate()
-    flat, shape = as_batch(ev)
-    mesh = event_mesh(devices)
-    rho = map_chunks(_snr_chunk, flat, (net, bool(earth_rotation)), int(chunk_size), mesh)
+    rho, shape, mesh = map_events(
+        "jaxsiren.snr", _snr_chunk, ev, (net, bool(earth_rotation)), chunk_size, devices
+    )
     if per_detector:
         return to_device(rho[:, 1:].reshape(*shape, net.n_det), mesh)
     return to_device(rho[:, 0].reshape(shape), mesh)
@@ -325,12 +334,10 @@ def polarisation_snr2(
     from the envelope at v = 0 and v = 1 in one program (their patterns and amplitudes are
     one computation), at about the cost of one `snr` pass instead of two.
     """
-    require_x64("jaxsiren.polarisation_snr2")
-    if all(is_concrete(getattr(ev, k)) for k in ("mc", "eta", "dl", "v")):
-        ev.validate()
-    flat, shape = as_batch(ev)
-    mesh = event_mesh(devices)
-    px = map_chunks(_polarisation_chunk, flat, (net, bool(earth_rotation)), int(chunk_size), mesh)
+    shared = (net, bool(earth_rotation))
+    px, shape, mesh = map_events(
+        "jaxsiren.polarisation_snr2", _polarisation_chunk, ev, shared, chunk_size, devices
+    )
     return tuple(to_device(px[:, k].reshape(shape), mesh) for k in range(2))
 
 
