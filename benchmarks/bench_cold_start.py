@@ -3,7 +3,8 @@
 Extracts the first ```python block after "## A Fisher forecast in ten lines" from README.md,
 runs it `--repeats` times in new processes and prints one JSON line per run: wall seconds of
 the whole process, and inside it the seconds to `import jax`, `import jaxsiren` and the
-seconds XLA spent compiling (JAX's own monitoring events).
+seconds XLA spent compiling (JAX's own monitoring events). `import jaxsiren` is lazy (its
+modules load when the lines first use them, inside the ten lines' time), so it is ~0 s.
 
 Usage: python benchmarks/bench_cold_start.py [--repeats 3]
 """

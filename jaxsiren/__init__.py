@@ -11,160 +11,106 @@ populations, catalogs, streams); `analysis` (inference, GP, joint rates); `study
 (configurations, design, the paper's pipeline and report); `cli` (the command).
 Private helpers: `_checks`, `_chunks` (batching and sharding), `_compile`, `_io`,
 `_quadrature`.
+
+`import jaxsiren` loads none of these modules: each public name loads its own on first use
+(PEP 562, as scipy does). A script that needs only the Fisher forecast then never loads
+the GP, the samplers or the design layer (tinygp, blackjax, optimistix): ~0.2 s of the
+README's ten-line cold start.
 """
 
-from jaxsiren import constants
-from jaxsiren.analysis.gp import fit_gp, hubble_from_distances, reconstruct
-from jaxsiren.analysis.inference import cosmology_fisher, fisher_sigmas, sample_posterior
-from jaxsiren.analysis.rates import GWSelection, JointRates, gw_selection, joint_rates
-from jaxsiren.cosmology import (
-    Cosmology,
-    FlatLambdaCDM,
-    FlatW0WaCDM,
-    age,
-    comoving_distance,
-    cosmic_time,
-    differential_comoving_volume,
-    hubble_parameter,
-    lookback_time,
-    luminosity_distance,
-    redshift_at_time,
-)
-from jaxsiren.gw import network as network_module
-from jaxsiren.gw.detectors import (
-    Detector,
-    antenna_pattern,
-    cosmic_explorer,
-    detector_tensor,
-    et_triangle,
-    position,
-)
-from jaxsiren.gw.fisher import Inverse, MarginalFisher, fisher_matrix, invert_fisher, marginal_fisher
-from jaxsiren.gw.network import Network, network, snr, whitened_strain
-from jaxsiren.gw.psd import NoiseCurve, load_noise_curve, noise_curve
-from jaxsiren.gw.waveform import (
-    PARAMETER_NAMES,
-    SOURCE_FIELDS,
-    SourceParams,
-    f_lso,
-    pn_phase,
-    strain,
-    strain_envelope,
-    strain_phase,
-    time_to_merger,
-)
-from jaxsiren.sirens import counterpart
-from jaxsiren.sirens.catalog import Catalog, read_catalog, simulate_catalog, write_catalog
-from jaxsiren.sirens.population import FiducialSFR, HopkinsSFR, KistlerSFR, Population
-from jaxsiren.sirens.priors import (
-    DistanceError,
-    FaceOnPrior,
-    FlatPrior,
-    JetPrior,
-    MeasuredVPrior,
-    Prior,
-    TabulatedPrior,
-    distance_error,
-    lensing_error,
-    sigma_dl_0,
-    total_error,
-)
-from jaxsiren.sirens.stream import StreamedCatalog, open_stream, stream_catalog
-from jaxsiren.study import assemble
-from jaxsiren.study.config import Configuration, load_configuration, preset
-from jaxsiren.study.design import (
-    Design,
-    Forecast,
-    PopulationSample,
-    forecast,
-    forecast_gradient,
-    population_sample,
-)
+import importlib
+
+_PUBLIC = {
+    "jaxsiren.analysis.gp": ("fit_gp", "hubble_from_distances", "reconstruct"),
+    "jaxsiren.analysis.inference": ("cosmology_fisher", "fisher_sigmas", "sample_posterior"),
+    "jaxsiren.analysis.rates": ("GWSelection", "JointRates", "gw_selection", "joint_rates"),
+    "jaxsiren.cosmology": (
+        "Cosmology",
+        "FlatLambdaCDM",
+        "FlatW0WaCDM",
+        "age",
+        "comoving_distance",
+        "cosmic_time",
+        "differential_comoving_volume",
+        "hubble_parameter",
+        "lookback_time",
+        "luminosity_distance",
+        "redshift_at_time",
+    ),
+    "jaxsiren.gw.detectors": (
+        "Detector",
+        "antenna_pattern",
+        "cosmic_explorer",
+        "detector_tensor",
+        "et_triangle",
+        "position",
+    ),
+    "jaxsiren.gw.fisher": ("Inverse", "MarginalFisher", "fisher_matrix", "invert_fisher", "marginal_fisher"),
+    "jaxsiren.gw.network": ("Network", "network", "snr", "whitened_strain"),
+    "jaxsiren.gw.psd": ("NoiseCurve", "load_noise_curve", "noise_curve"),
+    "jaxsiren.gw.waveform": (
+        "PARAMETER_NAMES",
+        "SOURCE_FIELDS",
+        "SourceParams",
+        "f_lso",
+        "pn_phase",
+        "strain",
+        "strain_envelope",
+        "strain_phase",
+        "time_to_merger",
+    ),
+    "jaxsiren.sirens.catalog": ("Catalog", "read_catalog", "simulate_catalog", "write_catalog"),
+    "jaxsiren.sirens.population": ("FiducialSFR", "HopkinsSFR", "KistlerSFR", "Population"),
+    "jaxsiren.sirens.priors": (
+        "DistanceError",
+        "FaceOnPrior",
+        "FlatPrior",
+        "JetPrior",
+        "MeasuredVPrior",
+        "Prior",
+        "TabulatedPrior",
+        "distance_error",
+        "lensing_error",
+        "sigma_dl_0",
+        "total_error",
+    ),
+    "jaxsiren.sirens.stream": ("StreamedCatalog", "open_stream", "stream_catalog"),
+    "jaxsiren.study.config": ("Configuration", "load_configuration", "preset"),
+    "jaxsiren.study.design": (
+        "Design",
+        "Forecast",
+        "PopulationSample",
+        "forecast",
+        "forecast_gradient",
+        "population_sample",
+    ),
+}
+"""The public names, by the module that defines them."""
+
+_SUBMODULES = {
+    "constants": "jaxsiren.constants",
+    "network_module": "jaxsiren.gw.network",
+    "counterpart": "jaxsiren.sirens.counterpart",
+    "assemble": "jaxsiren.study.assemble",
+}
+"""Modules the top level exposes whole, as in ``js.counterpart.Jet``."""
+
+_HOME = {name: module for module, names in _PUBLIC.items() for name in names}
 
 __version__ = "0.1.0"
+__all__ = sorted([*_HOME, *_SUBMODULES])
 
-__all__ = [
-    "GWSelection",
-    "JointRates",
-    "TabulatedPrior",
-    "counterpart",
-    "gw_selection",
-    "joint_rates",
-    "MarginalFisher",
-    "marginal_fisher",
-    "Design",
-    "Forecast",
-    "PopulationSample",
-    "assemble",
-    "forecast",
-    "forecast_gradient",
-    "population_sample",
-    "Catalog",
-    "Configuration",
-    "FiducialSFR",
-    "HopkinsSFR",
-    "KistlerSFR",
-    "Population",
-    "cosmology_fisher",
-    "fisher_sigmas",
-    "fit_gp",
-    "hubble_from_distances",
-    "load_configuration",
-    "preset",
-    "read_catalog",
-    "reconstruct",
-    "sample_posterior",
-    "simulate_catalog",
-    "stream_catalog",
-    "open_stream",
-    "StreamedCatalog",
-    "write_catalog",
-    "DistanceError",
-    "FaceOnPrior",
-    "FlatPrior",
-    "Inverse",
-    "JetPrior",
-    "MeasuredVPrior",
-    "Prior",
-    "distance_error",
-    "fisher_matrix",
-    "invert_fisher",
-    "lensing_error",
-    "sigma_dl_0",
-    "total_error",
-    "PARAMETER_NAMES",
-    "SOURCE_FIELDS",
-    "Cosmology",
-    "Detector",
-    "FlatLambdaCDM",
-    "FlatW0WaCDM",
-    "Network",
-    "NoiseCurve",
-    "SourceParams",
-    "age",
-    "antenna_pattern",
-    "comoving_distance",
-    "constants",
-    "cosmic_explorer",
-    "cosmic_time",
-    "detector_tensor",
-    "differential_comoving_volume",
-    "et_triangle",
-    "f_lso",
-    "hubble_parameter",
-    "load_noise_curve",
-    "lookback_time",
-    "luminosity_distance",
-    "network",
-    "network_module",
-    "noise_curve",
-    "pn_phase",
-    "position",
-    "redshift_at_time",
-    "snr",
-    "strain",
-    "strain_envelope",
-    "strain_phase",
-    "time_to_merger",
-    "whitened_strain",
-]
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        value = importlib.import_module(_SUBMODULES[name])
+    elif name in _HOME:
+        value = getattr(importlib.import_module(_HOME[name]), name)
+    else:
+        raise AttributeError(f"module 'jaxsiren' has no attribute {name!r}")
+    globals()[name] = value  # later lookups are ordinary attribute reads
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
