@@ -134,9 +134,25 @@ class Catalog:
         return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata)
 
 
+def _grb_detected(key, idx: np.ndarray, src: Sources, jet: Jet, inst: Instrument) -> np.ndarray:
+    """Bernoulli draws (one key per source index) of each source's GRB detection, bool.
+
+    Run in blocks of `DRAW_BLOCK` sources, the last padded with copies of the last source,
+    like the draws themselves: every batch size of a catalog (256, then multiples of 4,096)
+    runs one compiled program, not one per size (its band integral is ~0.8 s to compile).
+    """
+    n = idx.shape[0]
+    total = DRAW_BLOCK * -(-n // DRAW_BLOCK)
+    idx, src = (jax.tree.map(lambda x: pad_to(np.asarray(x), total), a) for a in (idx, src))
+    out = [
+        _grb_block(key, *jax.tree.map(lambda x, lo=lo: x[lo : lo + DRAW_BLOCK], (idx, src)), jet, inst)
+        for lo in range(0, total, DRAW_BLOCK)
+    ]
+    return np.concatenate([np.asarray(o) for o in out])[:n]
+
+
 @jit
-def _grb_detected(key, idx, src, jet: Jet, inst: Instrument):
-    """Bernoulli draws (one key per source index) of each source's GRB detection."""
+def _grb_block(key, idx, src, jet: Jet, inst: Instrument):
     p = detection_probability(jet, inst, src.z, src.params.dl, src.params.v)
     u = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i)))(idx)
     return u < p
@@ -240,7 +256,7 @@ def simulate_catalog(
             # The GRB first: it is cheap and rare (2.1e-4 of all mergers for the power-law
             # jet and Fermi-GBM, B-jet-gbm seed 0), so only sources with a detected GRB
             # pay for an SNR.
-            grb = np.nonzero(np.asarray(_grb_detected(key_grb, idx, src, *counterpart)))[0]
+            grb = np.nonzero(_grb_detected(key_grb, idx, src, *counterpart))[0]
             rho = np.zeros(size)
             if grb.size:
                 rho[grb] = np.asarray(
