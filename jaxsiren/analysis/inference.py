@@ -321,9 +321,13 @@ def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_war
     return pos, div, x_map
 
 
-@jit
+@jit(quick=True)
 def _diagnostics(pos):
-    """(R-hat, ESS) of chains (n_chains, n_samples, k): one program, not ~60 eager ones."""
+    """(R-hat, ESS) of chains (n_chains, n_samples, k): one program, not ~60 eager ones.
+
+    Compiled without LLVM's optimisation passes: once per posterior, it compiles in 0.4
+    instead of 0.8 s and runs in 36 instead of 22 ms (4 x 2,000 x 2 samples); R-hat is
+    the same to the last bit, the ESS (its FFT) to 2e-15."""
     blackjax = _blackjax()
     return blackjax.rhat(pos, chain_axis=0, sample_axis=1), blackjax.ess(pos, chain_axis=0, sample_axis=1)
 
