@@ -78,27 +78,30 @@ def test_detection_probability_limits_and_gradients():
     # Gradients in z, d_L, v and the jet's parameters against central differences. The
     # function is smooth at these points (the LF kink at L_needed = L_* is avoided: 9 deg
     # is far in the wings); steps 1e-6 relative give truncation ~1e-12 and round-off
-    # ~1e-10 relative, so 1e-6 is a safe tolerance.
-    @jax.jit
+    # ~1e-10 relative, so 1e-6 is a safe tolerance. Values and gradients come from one
+    # compiled program per jet (the differences use its values): a jitted f with an eager
+    # jax.grad of it compiled three (value, forward and backward passes), ~2 s each.
     def f(x, jet):
         zz, dd, vv, tc, lc = x
         j = counterpart.Jet(jet.profile, tc, lc, jet.alpha_l, jet.lf_slope, jet.e_peak_kev,
                             jet.e_peak_slope, jet.alpha_spec)  # fmt: skip
         return counterpart.detection_probability(j, GBM, zz, dd, vv, tau=0.3)
 
+    f_and_grad = jax.jit(jax.value_and_grad(f))
     for jet, angle in ((g, 8.0), (p, 9.0)):
         x0 = jnp.array([z, dl, math.cos(math.radians(angle)), jet.theta_c, jet.l_core])
-        grad = np.asarray(jax.grad(f)(x0, jet))
+        value, grad = f_and_grad(x0, jet)
+        grad = np.asarray(grad)
         assert np.all(np.isfinite(grad)) and np.any(grad != 0)
         for i in range(5):
             h = 1e-6 * abs(float(x0[i]))
             e = jnp.zeros(5).at[i].set(h)
-            fd = (float(f(x0 + e, jet)) - float(f(x0 - e, jet))) / (2 * h)
-            assert grad[i] == pytest.approx(fd, rel=1e-6, abs=1e-12 * abs(float(f(x0, jet))) / h)
+            fd = (float(f_and_grad(x0 + e, jet)[0]) - float(f_and_grad(x0 - e, jet)[0])) / (2 * h)
+            assert grad[i] == pytest.approx(fd, rel=1e-6, abs=1e-12 * abs(float(value)) / h)
     # No NaN on axis (v = 1) or edge-on (v = 0): the arccos guard.
     for vv in (1.0, 0.0):
         x0 = jnp.array([z, dl, vv, g.theta_c, g.l_core])
-        assert np.all(np.isfinite(np.asarray(jax.grad(f)(x0, g))))
+        assert np.all(np.isfinite(np.asarray(f_and_grad(x0, g)[1])))
 
 
 def test_bad_inputs_name_the_parameter():

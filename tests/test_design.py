@@ -75,7 +75,8 @@ def test_gradient_against_central_differences(name, cosmo):
         fc, grad = js.forecast_gradient(design, sample)
         assert float(fc.sigma_H0_over_H0) == pytest.approx(float(fn(design)), rel=1e-12)
     else:  # ... and a caller's own jax.grad of the forecast, both against differences
-        grad = jax.grad(fn)(design)
+        # (jitted: one program; an eager grad compiles its forward and backward passes apart)
+        grad = jax.jit(jax.grad(fn))(design)
     assert isinstance(grad, js.Design)
     scale = max(abs(float(g(grad)) * float(g(design))) for _, g in _leaves(design))
     for label, get in _leaves(design):
