@@ -200,6 +200,20 @@ def pad_to(x, total, xp=np):
     return xp.concatenate([x, xp.repeat(x[-1:], total - n, axis=0)]) if total > n else xp.asarray(x)
 
 
+def in_blocks(fn, batch, block: int, xp=np):
+    """``fn(b)`` over blocks b of exactly `block` rows of `batch` (a pytree of host arrays
+    with one leading axis), the last padded with copies of the last row (`pad_to`), so any
+    batch size runs one compiled program. The outputs (pytrees with the same leading axis)
+    are joined with `xp` (numpy: host arrays) and cut back to the batch."""
+    n = int(jax.tree.leaves(batch)[0].shape[0])
+    total = n + -n % block
+    padded = jax.tree.map(lambda x: pad_to(np.asarray(x), total), batch)
+    outs = [fn(jax.tree.map(lambda x, lo=lo: x[lo : lo + block], padded)) for lo in range(0, total, block)]
+    if len(outs) == 1:
+        return jax.tree.map(lambda x: xp.asarray(x)[:n], outs[0])
+    return jax.tree.map(lambda *xs: xp.concatenate([xp.asarray(x) for x in xs])[:n], *outs)
+
+
 def _map_chunks_sharded(program, batch, shared, chunk_size, mesh, n):
     n_dev = mesh.size
     # The chunk length of one device, whatever the device count: the same program on the

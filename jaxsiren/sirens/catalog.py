@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from jaxsiren._checks import require_x64
-from jaxsiren._chunks import pad_to
+from jaxsiren._chunks import in_blocks
 from jaxsiren._compile import jit
 from jaxsiren._io import atomic_write
 from jaxsiren.cosmology import Cosmology
@@ -141,14 +141,7 @@ def _grb_detected(key, idx: np.ndarray, src: Sources, jet: Jet, inst: Instrument
     like the draws themselves: every batch size of a catalog (256, then multiples of 4,096)
     runs one compiled program, not one per size (its band integral is ~0.8 s to compile).
     """
-    n = idx.shape[0]
-    total = DRAW_BLOCK * -(-n // DRAW_BLOCK)
-    idx, src = (jax.tree.map(lambda x: pad_to(np.asarray(x), total), a) for a in (idx, src))
-    out = [
-        _grb_block(key, *jax.tree.map(lambda x, lo=lo: x[lo : lo + DRAW_BLOCK], (idx, src)), jet, inst)
-        for lo in range(0, total, DRAW_BLOCK)
-    ]
-    return np.concatenate([np.asarray(o) for o in out])[:n]
+    return in_blocks(lambda b: _grb_block(key, *b, jet, inst), (idx, src), DRAW_BLOCK)
 
 
 @jit
@@ -317,14 +310,8 @@ catalog size (padded to whole blocks) runs the one compiled program."""
 def _observe(key, index, z, dl, sigma_inst, rho) -> list[np.ndarray]:
     """(2 d_L/rho, sigma_lens, sigma_tot, d_obs) [Mpc] of the events numbered `index`
     (host arrays), with d_obs ~ N(d_L, sigma_tot) from each event's own key fold_in(key, i)."""
-    n = index.shape[0]
-    total = n + -n % OBSERVE_BLOCK  # padded with copies of the last event: no NaN there
-    cols = [pad_to(np.asarray(c), total) for c in (index, z, dl, sigma_inst, rho)]
-    blocks = [
-        _observe_block(key, *(c[lo : lo + OBSERVE_BLOCK] for c in cols))
-        for lo in range(0, total, OBSERVE_BLOCK)
-    ]
-    return [np.concatenate([np.asarray(b[k]) for b in blocks])[:n] for k in range(4)]
+    # Padded with copies of the last event (`in_blocks`): no NaN there.
+    return list(in_blocks(lambda b: _observe_block(key, *b), (index, z, dl, sigma_inst, rho), OBSERVE_BLOCK))
 
 
 @jit

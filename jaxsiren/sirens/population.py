@@ -18,7 +18,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range, is_concrete
-from jaxsiren._chunks import as_input, as_traced
+from jaxsiren._chunks import as_input, as_traced, in_blocks
 from jaxsiren._compile import jit, jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.constants import SIDEREAL_DAY_S
@@ -261,15 +261,9 @@ def draw_sources(
     if not is_concrete(index):  # inside a caller's trace: one program over the batch
         return _draw(key, index, shared, inclination)
     index = np.asarray(index)
-    n = index.shape[0]
-    if n == 0:
+    if index.shape[0] == 0:
         raise ValueError("index: no sources to draw (an empty batch)")
-    padded = np.concatenate([index, np.full(-n % DRAW_BLOCK, index[-1])])
-    blocks = [padded[lo : lo + DRAW_BLOCK] for lo in range(0, padded.size, DRAW_BLOCK)]
-    parts = [_draw(key, jnp.asarray(b), shared, inclination) for b in blocks]
-    if len(parts) == 1:
-        return jax.tree.map(lambda x: x[:n], parts[0])
-    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[:n], *parts)
+    return in_blocks(lambda b: _draw(key, jnp.asarray(b), shared, inclination), index, DRAW_BLOCK, jnp)
 
 
 def _draw(key, index, shared, inclination) -> Sources:

@@ -227,9 +227,9 @@ def kde_2d(samples, n_grid: int = 80, pad: float = 0.15):
     white = np.linalg.inv(np.linalg.cholesky(cov)).T
     mean = s.mean(0)
     a, b = (pts - mean) @ white, (s - mean) @ white
-    pad_to = -n % _KDE_BLOCK  # padded samples weigh nothing
-    b = np.concatenate([b, np.zeros((pad_to, 2))])
-    weight = np.concatenate([np.ones(n), np.zeros(pad_to)])
+    n_pad = -n % _KDE_BLOCK  # padded samples weigh nothing
+    b = np.concatenate([b, np.zeros((n_pad, 2))])
+    weight = np.concatenate([np.ones(n), np.zeros(n_pad)])
     sums = np.asarray(_kernel_sums(a, b.reshape(-1, _KDE_BLOCK, 2), weight.reshape(-1, _KDE_BLOCK)))
     dens = sums / (n * 2 * np.pi * np.sqrt(np.linalg.det(cov)))
     return x, y, dens.reshape(n_grid, n_grid)
