@@ -22,7 +22,11 @@ def test_every_public_name_resolves_to_its_home():
     for name, module in js._SUBMODULES.items():
         assert getattr(js, name) is importlib.import_module(module), name
     assert set(js.__all__) <= set(dir(js))
-    assert len(js.__all__) == len(set(js.__all__))  # no name is defined in two modules
+    # No name is listed under two modules (the name -> module map would keep only one) or
+    # is both a name and a whole module.
+    listed = [name for names in js._PUBLIC.values() for name in names]
+    assert len(listed) == len(set(listed)) and not set(listed) & set(js._SUBMODULES)
+    assert sorted(js.__all__) == sorted({*listed, *js._SUBMODULES})
     with pytest.raises(AttributeError, match="'no_such_name'"):
         js.no_such_name  # noqa: B018
 
