@@ -70,7 +70,13 @@ _PUBLIC = {
         "Prior",
         "TabulatedPrior",
         "distance_error",
+    ),
+    "jaxsiren.sirens.error_budget": (
+        "BudgetErrors",
+        "ErrorBudget",
         "lensing_error",
+        "peculiar_velocity_error",
+        "redshift_error",
         "sigma_dl_0",
         "total_error",
     ),

@@ -138,20 +138,23 @@ def test_catalog_observations_compile_once_for_every_size(pool, count_compiles):
     z, dl = np.linspace(0.1, 3.0, 1500), np.asarray(pool.dl[:1500])
     sigma_inst, rho = 0.01 * dl, np.linspace(12.0, 80.0, 1500)
     idx = np.arange(1500) + 17
-    first = catalog._observe(key, idx[:3], z[:3], dl[:3], sigma_inst[:3], rho[:3])
+    budget = js.ErrorBudget.full()  # every term of the budget non-zero
+    cosmo = js.FlatLambdaCDM(H0=67.8, Om=0.308)
+    first = catalog._observe(key, idx[:3], z[:3], dl[:3], sigma_inst[:3], rho[:3], cosmo, budget)
     with count_compiles() as n:
-        mid = catalog._observe(key, idx[:700], z[:700], dl[:700], sigma_inst[:700], rho[:700])
-        full = catalog._observe(key, idx, z, dl, sigma_inst, rho)
+        mid = catalog._observe(key, idx[:700], z[:700], dl[:700], sigma_inst[:700], rho[:700], cosmo, budget)
+        full = catalog._observe(key, idx, z, dl, sigma_inst, rho, cosmo, budget)
     assert n[0] == 0
     for a, b, c in zip(first, mid, full, strict=True):
         np.testing.assert_array_equal(a, c[:3])
         np.testing.assert_array_equal(b, c[:700])
     # Against the formulas evaluated directly (2 d_L/rho exactly; lensing and the
     # quadrature sum to rounding; d_obs's noise is each event's own fold_in(key, i) draw).
-    sigma_0, s_lens, s_tot, d_obs = full
+    sigma_0, s_lens, s_pv, s_z, s_tot, d_obs = full
     np.testing.assert_array_equal(sigma_0, 2.0 * dl / rho)
     np.testing.assert_allclose(s_lens, 0.066 * ((1 - (1 + z) ** -0.25) / 0.25) ** 1.8 * dl, rtol=1e-14)
-    np.testing.assert_allclose(s_tot, np.hypot(sigma_inst, s_lens), rtol=1e-15)
+    assert np.all(s_pv > 0) and np.all(s_z > 0)  # their formulas: tests/test_error_budget.py
+    np.testing.assert_allclose(s_tot, np.sqrt(sigma_inst**2 + s_lens**2 + s_pv**2 + s_z**2), rtol=1e-15)
     noise = np.array([float(jax.random.normal(jax.random.fold_in(key, int(i)))) for i in idx[[0, 999, 1499]]])
     np.testing.assert_allclose(
         d_obs[[0, 999, 1499]], dl[[0, 999, 1499]] + s_tot[[0, 999, 1499]] * noise, rtol=1e-15

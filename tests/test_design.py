@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import jaxsiren as js
+from jaxsiren.sirens.error_budget import distance_derivative
 from jaxsiren.study import design as dz
 from jaxsiren.study import pipeline
 
@@ -128,9 +129,15 @@ def test_no_nan_at_the_edges(setup_c):
     z = sample.z.at[0].set(0.01).at[1].set(9.5)
     dl = js.luminosity_distance(sample.cosmo, z)
     edited = eqx.tree_at(
-        lambda s: (s.xi, s.z, s.params.dl, s.sigma_lens),
+        lambda s: (s.xi, s.z, s.params.dl, s.ddl_dz, s.hubble),
         sample,
-        (sample.xi.at[0].set(0.0).at[2].set(0.0), z, dl, js.lensing_error(z, dl)),
+        (
+            sample.xi.at[0].set(0.0).at[2].set(0.0),
+            z,
+            dl,
+            distance_derivative(sample.cosmo, z),
+            js.hubble_parameter(sample.cosmo, z),
+        ),
     )
     terms = dz.forecast_terms(design, edited)
     assert float(terms.snr[0]) > 100 and float(terms.weight[1]) < 1e-9

@@ -146,15 +146,6 @@ def test_gradient_with_respect_to_sigma_v(batch_fisher):
     assert float(g) > 0 and float(g) == pytest.approx(float(fd), rel=1e-6)
 
 
-def test_error_budget_helpers():
-    # physics_facts.md 4: sigma_lens/d_L = 0.01187, 0.02926, 0.06140, 0.12791 at z = 0.5, 1, 2, 5.
-    np.testing.assert_allclose(
-        priors.lensing_error(jnp.array([0.5, 1, 2, 5]), 1.0), [0.01187, 0.02926, 0.06140, 0.12791], atol=6e-6
-    )
-    assert float(priors.sigma_dl_0(1000.0, 20.0)) == 100.0
-    assert float(priors.total_error(3.0, 4.0)) == 5.0
-
-
 def test_prior_validation():
     with pytest.raises(ValueError, match="sigma_v"):
         js.FaceOnPrior(-0.1)

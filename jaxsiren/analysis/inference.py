@@ -27,7 +27,7 @@ from jaxsiren.constants import C_KM_S
 from jaxsiren.cosmology import Cosmology, luminosity_distance
 from jaxsiren.gw.fisher import invert_fisher
 from jaxsiren.sirens.catalog import Catalog
-from jaxsiren.sirens.priors import total_error
+from jaxsiren.sirens.error_budget import total_error
 
 
 def _blackjax():
@@ -386,14 +386,15 @@ def catalog_data(cat: Catalog, errors: str = "total"):
     """(z, d_obs, sigma) [Mpc] of a catalog for the cosmology fits.
 
     ``errors="total"``: the catalog's own mock distances and sigma_tot (instrumental with
-    the prior, and lensing). ``errors="sigma0"``: the paper's comparison case, 2 d_L/rho in
-    quadrature with lensing; the mock distances are redrawn with the same standard-normal
-    deviates scaled to that error, so both cases share one noise realisation.
+    the prior, and the error budget's terms). ``errors="sigma0"``: the paper's comparison
+    case, 2 d_L/rho in quadrature with the budget's terms (lensing alone in the paper's);
+    the mock distances are redrawn with the same standard-normal deviates scaled to that
+    error, so both cases share one noise realisation.
     """
     if errors == "total":
         return cat.z, cat.d_obs, cat.sigma_tot
     if errors == "sigma0":
         deviate = (cat.d_obs - cat.dl) / cat.sigma_tot
-        s0 = np.asarray(total_error(cat.sigma_0, cat.sigma_lens))
+        s0 = np.asarray(total_error(cat.sigma_0, cat.sigma_lens, cat.sigma_pv, cat.sigma_redshift))
         return cat.z, cat.dl + s0 * deviate, s0
     raise ValueError(f"errors must be 'total' or 'sigma0', got {errors!r}")

@@ -36,6 +36,7 @@ from jaxsiren.gw.fisher import invert_fisher, polarisation_fisher
 from jaxsiren.gw.network import Network, polarisation_snr2
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
+from jaxsiren.sirens.error_budget import ErrorBudget, total_error
 from jaxsiren.sirens.population import (
     Population,
     RedshiftTable,
@@ -45,7 +46,7 @@ from jaxsiren.sirens.population import (
     redshift_table,
     table_from_density,
 )
-from jaxsiren.sirens.priors import FlatPrior, TabulatedPrior, distance_error, lensing_error, total_error
+from jaxsiren.sirens.priors import FlatPrior, TabulatedPrior, distance_error
 
 DEFAULT_LOCAL_RATE = 300.0
 """Local BNS merger rate [Gpc^-3 yr^-1]: the fiducial of Nitz & Dal Canton 2021
@@ -258,12 +259,14 @@ def joint_rates(
     flux_tau=DEFAULT_FLUX_TAU,
     jet_name: str = "",
     selection: GWSelection | None = None,
+    error_budget: ErrorBudget | None = None,
 ) -> JointRates:
     """Joint GW + GRB rates, distributions, implied prior and sigma(H0) per event (module docstring).
 
     `selection`: the sources and SNRs from ``gw_selection`` with the same key, network,
     cosmology, population and n_sources (checked), to share them between jets and
-    instruments; the result is the same as without it.
+    instruments; the result is the same as without it. `error_budget` (default: the paper's,
+    lensing alone) sets each joint event's sigma_tot, and so sigma(H0) and the events to 1%.
     """
     require_x64("jaxsiren.joint_rates")
     if not local_rate > 0:
@@ -316,7 +319,8 @@ def joint_rates(
     # computed (A = plus, B = 4 cross): no second pass over the strains (`polarisation_fisher`).
     fim = polarisation_fisher(quad[0][hit], quad[1][hit] / 4.0, ev.dl, ev.v)
     err = distance_error(fim, ev.dl, ev.v, prior)
-    sigma = np.asarray(total_error(err.sigma, lensing_error(z[hit], ev.dl)))
+    budget = ErrorBudget() if error_budget is None else error_budget
+    sigma = np.asarray(_total_errors(budget, err.sigma, z[hit], ev.dl, cosmo))
     weight = w_src[hit] / w_src[hit].sum()
     f_one = cosmology_fisher(cosmo, z[hit], sigma / np.sqrt(weight))
     sigma_h0 = float(np.sqrt(np.asarray(invert_fisher(f_one).cov)[0, 0])) / float(cosmo.H0)
@@ -337,6 +341,13 @@ def joint_rates(
         prior=prior,
         n_sources=int(n_sources),
     )
+
+
+@jax.jit
+def _total_errors(budget: ErrorBudget, sigma_inst, z, dl, cosmo):
+    """sigma_tot [Mpc] of the joint events under `budget`: one program, not one per term."""
+    e = budget.errors(cosmo, z, dl)
+    return total_error(sigma_inst, e.lensing, e.peculiar_velocity, e.redshift)
 
 
 __all__ = [

@@ -21,11 +21,12 @@ from jaxsiren._checks import require_x64
 from jaxsiren._chunks import in_blocks
 from jaxsiren._compile import jit
 from jaxsiren._io import atomic_write
-from jaxsiren.cosmology import Cosmology
+from jaxsiren.cosmology import Cosmology, hubble_parameter
 from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
 from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
+from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative, sigma_dl_0, total_error
 from jaxsiren.sirens.population import (
     DRAW_BLOCK,
     SOURCE_CHUNK,
@@ -34,7 +35,7 @@ from jaxsiren.sirens.population import (
     draw_sources,
     redshift_table,
 )
-from jaxsiren.sirens.priors import Prior, distance_error, lensing_error, sigma_dl_0, total_error
+from jaxsiren.sirens.priors import Prior, distance_error
 
 # Column name (with unit) -> field of Catalog, in file order.
 COLUMNS = {
@@ -57,9 +58,14 @@ COLUMNS = {
     "bias_Mpc": "bias",
     "sigma_0_Mpc": "sigma_0",
     "sigma_lens_Mpc": "sigma_lens",
+    "sigma_pv_Mpc": "sigma_pv",
+    "sigma_redshift_Mpc": "sigma_redshift",
     "sigma_tot_Mpc": "sigma_tot",
     "d_obs_Mpc": "d_obs",
 }
+OPTIONAL_COLUMNS = ("sigma_pv_Mpc", "sigma_redshift_Mpc")
+"""Columns a catalog written before the error budget lacks: read as zeros (its budget was
+the paper's, lensing alone)."""
 FORMAT = "jaxsiren-catalog-1"
 
 
@@ -92,8 +98,13 @@ class Catalog:
     sigma_0: np.ndarray
     """2 d_L/rho [Mpc]."""
     sigma_lens: np.ndarray
+    """Weak-lensing error [Mpc] (`jaxsiren.sirens.error_budget.lensing_error`)."""
+    sigma_pv: np.ndarray
+    """Peculiar-velocity error [Mpc] (0 in the paper's budget)."""
+    sigma_redshift: np.ndarray
+    """Error from the host redshift's own error [Mpc] (0 in the paper's budget)."""
     sigma_tot: np.ndarray
-    """sqrt(sigma_inst^2 + sigma_lens^2) [Mpc]."""
+    """sigma_inst, sigma_lens, sigma_pv and sigma_redshift in quadrature [Mpc]."""
     d_obs: np.ndarray
     """Mock observed distance ~ N(d_L, sigma_tot) [Mpc]."""
     n_drawn: int
@@ -195,6 +206,7 @@ def simulate_catalog(
     progress=None,
     counterpart: tuple[Jet, Instrument] | None = None,
     nuisance_prior: dict[str, float] | None = None,
+    error_budget: ErrorBudget | None = None,
     devices=None,
 ) -> Catalog:
     """Draw sources until exactly `n_events` pass `snr_threshold`; errors and mock data for each.
@@ -213,7 +225,8 @@ def simulate_catalog(
     jet implies (`joint_rates(...).prior`). `nuisance_prior`: None is the paper's
     Fisher ((d_L, v), every other parameter known); a dict marginalises the full 9x9
     Fisher onto (d_L, v) with those Gaussian prior widths (`marginal_fisher`; 0 = known,
-    absent or inf = free). The metadata records both.
+    absent or inf = free). The metadata records both. `error_budget` (default: the
+    paper's, lensing alone) adds its terms to each event's sigma_tot, and so to d_obs.
 
     `devices` (default: every device JAX sees, under `jax.distributed` every process's)
     shards each batch's SNRs and the Fisher matrices over devices; the catalog is the
@@ -272,7 +285,10 @@ def simulate_catalog(
         full = fisher_matrix(params, network, ALL_PARAMETERS, devices=devices)
         fim = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance_prior).fim
     err = distance_error(fim, params.dl, params.v, prior, method, devices=devices)
-    sigma_0, s_lens, s_tot, d_obs = _observe(key_obs, index, src.z, params.dl, np.asarray(err.sigma), rho)
+    budget = ErrorBudget() if error_budget is None else error_budget
+    sigma_0, s_lens, s_pv, s_z, s_tot, d_obs = _observe(
+        key_obs, index, src.z, params.dl, np.asarray(err.sigma), rho, cosmo, budget
+    )
     fim = np.asarray(fim)
     return Catalog(
         index=index,
@@ -289,6 +305,8 @@ def simulate_catalog(
         bias=np.asarray(err.bias),
         sigma_0=sigma_0,
         sigma_lens=s_lens,
+        sigma_pv=s_pv,
+        sigma_redshift=s_z,
         sigma_tot=s_tot,
         d_obs=d_obs,
         n_drawn=n_drawn,
@@ -297,6 +315,7 @@ def simulate_catalog(
             "fisher": "paper" if nuisance_prior is None else "marginalised",
             "nuisance_prior": None if nuisance_prior is None else dict(nuisance_prior),
             "counterpart": None if counterpart is None else [counterpart[0].profile, counterpart[1].name],
+            "error_budget": budget_metadata(budget),
             **(metadata or {}),
         },
     )
@@ -307,19 +326,27 @@ OBSERVE_BLOCK = 1024
 catalog size (padded to whole blocks) runs the one compiled program."""
 
 
-def _observe(key, index, z, dl, sigma_inst, rho) -> list[np.ndarray]:
-    """(2 d_L/rho, sigma_lens, sigma_tot, d_obs) [Mpc] of the events numbered `index`
-    (host arrays), with d_obs ~ N(d_L, sigma_tot) from each event's own key fold_in(key, i)."""
+def budget_metadata(budget: ErrorBudget) -> dict:
+    """An error budget's settings as plain numbers, for a catalog's metadata."""
+    fields = ("v_pec_km_s", "sigma_z", "sigma_z0_phot", "delensing")
+    return {**{f: float(getattr(budget, f)) for f in fields}, "form": budget.form}
+
+
+def _observe(key, index, z, dl, sigma_inst, rho, cosmo, budget) -> list[np.ndarray]:
+    """(2 d_L/rho, sigma_lens, sigma_pv, sigma_redshift, sigma_tot, d_obs) [Mpc] of the
+    events numbered `index` (host arrays) under `budget` and the fiducial `cosmo`, with
+    d_obs ~ N(d_L, sigma_tot) from each event's own key fold_in(key, i)."""
     # Padded with copies of the last event (`in_blocks`): no NaN there.
-    return list(in_blocks(lambda b: _observe_block(key, *b), (index, z, dl, sigma_inst, rho), OBSERVE_BLOCK))
+    batch = (index, z, dl, sigma_inst, rho)
+    return list(in_blocks(lambda b: _observe_block(key, *b, cosmo, budget), batch, OBSERVE_BLOCK))
 
 
 @jit
-def _observe_block(key, index, z, dl, sigma_inst, rho):
-    s_lens = lensing_error(z, dl)
-    s_tot = total_error(sigma_inst, s_lens)
+def _observe_block(key, index, z, dl, sigma_inst, rho, cosmo, budget: ErrorBudget):
+    e = budget.errors_at(z, dl, distance_derivative(cosmo, z), hubble_parameter(cosmo, z))
+    s_tot = total_error(sigma_inst, e.lensing, e.peculiar_velocity, e.redshift)
     noise = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i)))(index)
-    return sigma_dl_0(dl, rho), s_lens, s_tot, dl + s_tot * noise
+    return sigma_dl_0(dl, rho), e.lensing, e.peculiar_velocity, e.redshift, s_tot, dl + s_tot * noise
 
 
 def write_catalog(cat: Catalog, path: str | Path) -> Path:
@@ -354,8 +381,7 @@ def read_catalog(path: str | Path) -> Catalog:
         if path.suffix == ".npz":
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["metadata"]))
-                missing = [c for c in COLUMNS if c not in data]
-                arrays = {} if missing else {field: np.asarray(data[name]) for name, field in COLUMNS.items()}
+                present = {name: np.asarray(data[name]) for name in COLUMNS if name in data}
         elif path.suffix == ".csv":
             lines = path.read_text().splitlines()
             if not lines or not lines[0].startswith("# "):
@@ -363,18 +389,19 @@ def read_catalog(path: str | Path) -> Catalog:
             meta = json.loads(lines[0][2:])
             rows = list(csv.reader(lines[1:]))
             header, body = rows[0], rows[1:]
-            missing = [c for c in COLUMNS if c not in header]
-            arrays = {}
-            if not missing:
-                table = np.array(body, dtype=float).reshape(len(body), len(header))
-                arrays = {field: table[:, header.index(name)] for name, field in COLUMNS.items()}
-                arrays["index"] = arrays["index"].astype(np.int64)
+            table = np.array(body, dtype=float).reshape(len(body), len(header))
+            present = {name: table[:, header.index(name)] for name in COLUMNS if name in header}
+            if "index" in present:
+                present["index"] = present["index"].astype(np.int64)
         else:
             raise ValueError("catalog files end in .csv or .npz")
     except (ValueError, KeyError, json.JSONDecodeError, IndexError, OSError) as exc:
         raise ValueError(f"malformed catalog {path}: {exc}") from None
+    missing = [c for c in COLUMNS if c not in present and c not in OPTIONAL_COLUMNS]
     if missing:
         raise ValueError(f"malformed catalog {path}: missing columns {missing}")
+    n = present["z"].shape[0]
+    arrays = {field: present.get(name, np.zeros(n)) for name, field in COLUMNS.items()}
     if meta.get("format") != FORMAT:
         raise ValueError(f"malformed catalog {path}: format {meta.get('format')!r}, expected {FORMAT!r}")
     n_drawn = int(meta.pop("n_drawn"))

@@ -319,29 +319,3 @@ def _distance_error_chunk(batch, shared) -> DistanceError:
     return DistanceError(
         sigma=jnp.sqrt(var), bias=-slope * (mean_v - v0), singular=jnp.zeros(g_dd.shape, bool)
     )
-
-
-# The three error formulas below are jitted: called on concrete arrays (a catalog, a joint-
-# rate block) each is one small program per shape, not one per array operation.
-
-
-@jax.jit
-def sigma_dl_0(dl: Float[ArrayLike, "*n"], snr: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
-    """The "widely adopted" error 2 d_L/rho [Mpc] (paper Sec. 2.2)."""
-    return 2.0 * jnp.asarray(dl) / jnp.asarray(snr)
-
-
-@jax.jit
-def lensing_error(z: Float[ArrayLike, "*n"], dl: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
-    r"""Weak-lensing error $0.066\,[(1 - (1+z)^{-1/4})/0.25]^{1.8} d_L$ [Mpc].
-
-    The fit of Hirata, Holz & Cutler 2010 as used by Tamanini et al. 2016 (paper Sec. 3.2).
-    """
-    z = jnp.asarray(z)
-    return 0.066 * ((1.0 - (1.0 + z) ** -0.25) / 0.25) ** 1.8 * jnp.asarray(dl)
-
-
-@jax.jit
-def total_error(*errors: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
-    """Errors added in quadrature [Mpc] (paper Eq. for sigma_tot)."""
-    return jnp.sqrt(sum(jnp.asarray(e) ** 2 for e in errors))

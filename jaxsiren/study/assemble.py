@@ -16,9 +16,15 @@ from jaxsiren.gw.detectors import SITES, Site, site_detectors
 from jaxsiren.gw.network import Network, network
 from jaxsiren.gw.psd import load_noise_curve, noise_curve
 from jaxsiren.sirens.counterpart import Instrument, Jet, instrument, jet
+from jaxsiren.sirens.error_budget import ErrorBudget
 from jaxsiren.sirens.population import SFR_MODELS, FiducialSFR, Population
 from jaxsiren.sirens.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior
 from jaxsiren.study.config import Configuration, NetworkSpec
+
+
+def error_budget_of(cfg: Configuration) -> ErrorBudget:
+    """The configuration's ``[error_budget]`` (default: the paper's, lensing alone)."""
+    return ErrorBudget(**(cfg.error_budget or {}))
 
 
 def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
@@ -100,6 +106,7 @@ def joint_rates_of(
         n_sources=n_sources,
         jet_name=cfg.jet,
         selection=selection,
+        error_budget=error_budget_of(cfg),
     )
 
 

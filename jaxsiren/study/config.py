@@ -177,6 +177,10 @@ class Configuration:
     """A gamma-ray instrument (`INSTRUMENTS`)."""
     local_rate: float = 300.0
     """Local BNS merger rate [Gpc^-3 yr^-1] (rates only; Nitz & Dal Canton 2021 fiducial)."""
+    error_budget: dict | None = None
+    """The ``[error_budget]`` table (`ERROR_BUDGET_KEYS`): v_pec_km_s [km/s], sigma_z,
+    sigma_z0_phot, delensing, form; absent keys as `jaxsiren.ErrorBudget`'s defaults (the
+    paper's budget: lensing alone)."""
     implied_prior_sources: int = 16_384
     """Sources drawn to compute the prior "implied" (default:
     `jaxsiren.analysis.rates.IMPLIED_PRIOR_SOURCES`); fewer make a faster, noisier prior
@@ -251,6 +255,8 @@ class Configuration:
             or not (0 < self.local_rate <= 1e5)
         ):
             raise bad("local_rate", "a number in (0, 100000] [Gpc^-3 yr^-1]")
+        if self.error_budget is not None:
+            _check_error_budget(self.error_budget)
         n = self.implied_prior_sources
         if not isinstance(n, int) or isinstance(n, bool) or not (256 <= n <= 10**7):
             raise bad("implied_prior_sources", "an integer in [256, 10000000]")
@@ -295,8 +301,8 @@ class Configuration:
     def to_toml(self) -> str:
         lines, tables = [], []
         for k, v in self.to_dict().items():
-            if isinstance(v, dict) and k == "nuisance_prior":
-                tables.append("\n[nuisance_prior]")
+            if isinstance(v, dict) and k in ("nuisance_prior", "error_budget"):
+                tables.append(f"\n[{k}]")
                 tables += [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
                 continue
             if isinstance(v, dict):  # the [network] table goes last
@@ -308,6 +314,32 @@ class Configuration:
                 continue
             lines.append(f"{k} = {_toml_value(v)}")
         return "\n".join(lines + tables) + "\n"
+
+
+ERROR_BUDGET_KEYS = {
+    "v_pec_km_s": (0.0, 10_000.0),
+    "sigma_z": (0.0, 1.0),
+    "sigma_z0_phot": (0.0, 1.0),
+    "delensing": (0.0, 1.0),
+}
+"""Numeric keys of ``[error_budget]`` and their ranges (`jaxsiren.ErrorBudget`'s fields)."""
+PECULIAR_VELOCITY_FORMS = ("hui-greene", "kocsis")
+FULL_BUDGET = {"v_pec_km_s": 500.0, "sigma_z": 1e-4}
+"""The realistic budget of the "-full-budget" presets (`jaxsiren.ErrorBudget.full`)."""
+
+
+def _check_error_budget(table) -> None:
+    if not isinstance(table, dict):
+        raise ValueError("error_budget must be a table of key = value ([error_budget])")
+    known = {*ERROR_BUDGET_KEYS, "form"}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ValueError(f"unknown error_budget key(s) {unknown}; known keys are {sorted(known)}")
+    for k, (lo, hi) in ERROR_BUDGET_KEYS.items():
+        if k in table:
+            _number(f"error_budget.{k}", table[k], lo, hi)
+    if "form" in table and table["form"] not in PECULIAR_VELOCITY_FORMS:
+        raise ValueError(f"error_budget.form must be one of {PECULIAR_VELOCITY_FORMS}, got {table['form']!r}")
 
 
 def _toml_value(v) -> str:
@@ -359,11 +391,17 @@ for _k, _j, _i in (
     _tag = {"Fermi-GBM": "gbm", "THESEUS-XGIS": "theseus"}[_i]
     _name = f"{_k}-jet-{_tag}" if _j.startswith("power") else f"{_k}-gaussian-jet-{_tag}"
     PRESETS[_name] = _PAPER[_k].replace(name=_name, jet=_j, instrument=_i, prior="implied")
+# The paper's configurations with a realistic error budget (host peculiar velocities and
+# spectroscopic redshifts besides lensing).
+for _k in _PAPER:
+    PRESETS[f"{_k}-full-budget"] = _PAPER[_k].replace(
+        name=f"{_k}-full-budget", error_budget=dict(FULL_BUDGET)
+    )
 
 
 def preset(name: str) -> Configuration:
     """A named configuration: A, B, C, D, X-measured, B-jet, D-jet, B-kistler, B-hopkins,
-    X-marginalised, B-jet-gbm, B-gaussian-jet-gbm, B-jet-theseus, D-jet-gbm."""
+    X-marginalised, B-jet-gbm, B-gaussian-jet-gbm, B-jet-theseus, D-jet-gbm, X-full-budget."""
     if name not in PRESETS:
         raise ValueError(f"unknown configuration {name!r}; presets are {sorted(PRESETS)}")
     return PRESETS[name]

@@ -15,7 +15,8 @@ Estimator (fixed-sample Monte Carlo, reparameterised). The sources are drawn onc
   the standard-normal $\xi_i$ fixed, so d v_i/d sigma_v exists;
 * each source's (d_L, v) Fisher block by jacfwd on the design's network, its SNR
   $\rho_i = d_L \sqrt{\Gamma_{dd}}$ (exact: d h/d d_L = -h/d_L), its d_L error by
-  `distance_error` (truncated posterior, the catalog's) and lensing in quadrature;
+  `distance_error` (truncated posterior, the catalog's) and the design's error budget
+  (`ErrorBudget`: lensing, peculiar velocity, host redshift) in quadrature;
 * smooth selection: a detection weight $w_i = \Phi((\rho_i - \rho_{th})/\tau)$, the normal
   CDF, whose tau -> 0 limit is the catalog's hard cut $\rho_i > \rho_{th}$;
 * with a counterpart model (`Design.counterpart` = (jet, instrument)) the sources are
@@ -48,16 +49,18 @@ from jaxtyping import Array
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh
 from jaxsiren._compile import jit
-from jaxsiren.cosmology import FlatLambdaCDM, luminosity_distance
+from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
 from jaxsiren.gw.fisher import fisher_matrix
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
+from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative
 from jaxsiren.sirens.population import draw_sources, redshift_table
-from jaxsiren.sirens.priors import FaceOnPrior, Prior, distance_error, lensing_error
+from jaxsiren.sirens.priors import FaceOnPrior, Prior, distance_error
 from jaxsiren.study.assemble import (
     cosmology_of,
     counterpart_of,
+    error_budget_of,
     joint_rates_of,
     network_of,
     population_of,
@@ -95,6 +98,9 @@ class Design(eqx.Module):
     probability as well (the jet's parameters are leaves, so gradients reach them)."""
     analysis_prior: Prior | None = None
     """The analysis prior when `prior` is "implied" (held as given: not recomputed per design)."""
+    error_budget: ErrorBudget = eqx.field(default_factory=ErrorBudget)
+    """Lensing, peculiar-velocity and host-redshift terms; its numbers are leaves (default:
+    the paper's budget, lensing alone)."""
 
     def __check_init__(self):
         if self.prior not in PRIOR_KINDS:
@@ -121,6 +127,7 @@ class Design(eqx.Module):
             prior=cfg.prior,
             counterpart=counterpart_of(cfg),
             analysis_prior=implied,
+            error_budget=error_budget_of(cfg),
         )
 
 
@@ -132,8 +139,10 @@ class PopulationSample(eqx.Module):
     z: Array
     xi: Array
     """Standard-normal deviate of each source's inclination draw."""
-    sigma_lens: Array
-    """Weak-lensing error of each source [Mpc]."""
+    ddl_dz: Array
+    """d d_L/dz of the fiducial cosmology at each source [Mpc]."""
+    hubble: Array
+    """H(z) of the fiducial cosmology at each source [km/s/Mpc]."""
     dl_jacobian: Array
     """d d_L/d(H0, Om) at each z [Mpc per (km/s/Mpc), Mpc], shape (n, 2)."""
     cosmo: FlatLambdaCDM
@@ -157,7 +166,8 @@ def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSamp
         params=src.params,
         z=src.z,
         xi=src.xi,
-        sigma_lens=lensing_error(src.z, src.params.dl),
+        ddl_dz=distance_derivative(cosmo, src.z),
+        hubble=hubble_parameter(cosmo, src.z),
         dl_jacobian=_distance_jacobian(np.array([cosmo.H0, cosmo.Om], dtype=float), src.z),
         cosmo=cosmo,
     )
@@ -198,7 +208,7 @@ class Forecast(eqx.Module):
     mean_sigma_dl_over_dl: Array
     """Selection-weighted mean instrumental sigma_dL/d_L."""
     mean_sigma_tot_over_dl: Array
-    """Selection-weighted mean total (instrumental + lensing) sigma_dL/d_L."""
+    """Selection-weighted mean total (instrumental and the error budget) sigma_dL/d_L."""
     fisher: Array
     """The expected (H0, Om) Fisher matrix of the catalog."""
 
@@ -239,7 +249,7 @@ def forecast_terms(
         weight = weight * detection_probability(*design.counterpart, sample.z, ev.dl, v)
     analysis = analysis_prior_of(design)
     err = distance_error(fim, ev.dl, v, analysis, chunk_size=chunk_size, devices=devices)
-    sigma_tot = jnp.sqrt(err.sigma**2 + sample.sigma_lens**2)
+    sigma_tot = design.error_budget.total_at(err.sigma, sample.z, ev.dl, sample.ddl_dz, sample.hubble)
     return EventTerms(snr=snr, weight=weight, sigma_inst=err.sigma, sigma_tot=sigma_tot, fisher_dl_v=fim)
 
 

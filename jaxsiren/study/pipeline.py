@@ -32,12 +32,14 @@ from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, 
 from jaxsiren.gw.network import network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.catalog import Catalog, simulate_catalog
+from jaxsiren.sirens.error_budget import lensing_error
 from jaxsiren.sirens.population import redshift_table
-from jaxsiren.sirens.priors import FaceOnPrior, FlatPrior, distance_error, lensing_error
+from jaxsiren.sirens.priors import FaceOnPrior, FlatPrior, distance_error
 from jaxsiren.sirens.stream import DEFAULT_PART_SIZE, StreamedCatalog, stream_catalog
 from jaxsiren.study.assemble import (
     cosmology_of,
     counterpart_of,
+    error_budget_of,
     joint_rates_of,
     network_of,
     population_of,
@@ -148,6 +150,7 @@ def _simulation_arguments(cfg: Configuration, batch_size: int | None, implied=No
         metadata={"configuration": cfg.to_dict(), "seed": cfg.seed, "jaxsiren": version("jaxsiren")},
         counterpart=pair,
         nuisance_prior=cfg.nuisance_widths,
+        error_budget=error_budget_of(cfg),
     )
 
 
@@ -315,7 +318,7 @@ def marginalised_comparison(cat: Catalog, cfg: Configuration) -> dict:
             m = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance)
             fim, flagged = m.fim, int(np.sum(np.asarray(m.ill_conditioned)))
         err = np.asarray(distance_error(fim, ev.dl, ev.v, analysis, cfg.method).sigma)
-        sigma = np.sqrt(err**2 + cat.sigma_lens**2)
+        sigma = np.sqrt(err**2 + cat.sigma_lens**2 + cat.sigma_pv**2 + cat.sigma_redshift**2)
         s = np.asarray(fisher_sigmas(cosmo, cat.z, sigma))
         rel = err / cat.dl
         bins = np.digitize(cat.z, Z_BINS) - 1
