@@ -1,5 +1,6 @@
 """The full Fisher marginalised onto (d_L, v): Schur complement with nuisance priors (issue 11 part 2)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -82,3 +83,20 @@ def test_degenerate_nuisances_are_flagged_not_nan():
         js.marginal_fisher(jnp.asarray(f), ("a", "b", "dl", "v"), keep=("mc",))
     with pytest.raises(ValueError, match="prior width of a"):
         js.marginal_fisher(jnp.asarray(f), ("a", "b", "dl", "v"), prior={"a": -1.0})
+
+
+def test_no_information_has_a_finite_gradient(loud):
+    # An event no detector saw (all off under a duty cycle) has a zero Fisher matrix: its
+    # marginal is 0, and the gradient through it is finite (a zero matrix's degenerate
+    # eigenvalues would make eigh's NaN), while the loud event's is unchanged.
+    _, _, fim = loud
+    both = jnp.stack([jnp.zeros_like(fim), fim])
+
+    def total(f):
+        return jnp.sum(js.marginal_fisher(f, WRT, keep=("dl", "v")).fim)
+
+    m = js.marginal_fisher(both, WRT, keep=("dl", "v"))
+    np.testing.assert_array_equal(np.asarray(m.fim[0]), 0.0)
+    grad = jax.grad(total)(both)
+    assert np.all(np.isfinite(np.asarray(grad)))
+    np.testing.assert_allclose(np.asarray(grad[1]), np.asarray(jax.grad(total)(fim)), rtol=1e-12)

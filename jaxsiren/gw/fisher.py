@@ -287,8 +287,16 @@ def _schur_complement(fim, ik, inn, precision):
     f_kk = fim[..., ik[:, None], ik[None, :]]
     a = fim[..., inn[:, None], inn[None, :]] + jnp.diag(precision)
     b = fim[..., ik[:, None], inn[None, :]]
-    d = jnp.sqrt(jnp.maximum(jnp.diagonal(a, axis1=-2, axis2=-1), 1e-300))
+    diag = jnp.diagonal(a, axis1=-2, axis2=-1)
+    # A parameter without information (diagonal 0: its row is 0 too) is scaled by 1, not
+    # by sqrt(0), whose derivative would make the gradient NaN.
+    d = jnp.sqrt(jnp.where(diag > 1e-300, diag, 1.0))
     scaled = a / (d[..., :, None] * d[..., None, :])
+    # An event with no information at all (every detector off, or no signal) would hand
+    # eigh a zero matrix, whose degenerate eigenvalues make its gradient NaN even where
+    # nothing is used: give it distinct eigenvalues instead; its Schur complement is f_kk = 0.
+    empty = jnp.all(diag <= 1e-300, axis=-1)[..., None, None]
+    scaled = jnp.where(empty, jnp.diag(1.0 + jnp.arange(inn.shape[0], dtype=float)), scaled)
     lam, vec = jnp.linalg.eigh(scaled)
     top = jnp.max(jnp.abs(lam), axis=-1, keepdims=True)
     ok = lam > 1e-14 * top
@@ -298,6 +306,6 @@ def _schur_complement(fim, ik, inn, precision):
     rel_error = jnp.max(jnp.abs(scaled @ inv_scaled - eye), axis=(-2, -1))
     condition = top[..., 0] / jnp.maximum(jnp.min(jnp.abs(lam), axis=-1), 1e-300 * top[..., 0])
     bs = b / d[..., None, :]
-    schur = f_kk - bs @ inv_scaled @ jnp.swapaxes(bs, -1, -2)
+    schur = f_kk - jnp.where(empty, 0.0, bs @ inv_scaled @ jnp.swapaxes(bs, -1, -2))
     flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
     return 0.5 * (schur + jnp.swapaxes(schur, -1, -2)), rel_error, condition, flag
