@@ -13,7 +13,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np
 
-from jaxsiren.sirens import catalog
+from jaxsiren.sirens import catalog_io
 from jaxsiren.study import config, pipeline, plotting
 
 parser = argparse.ArgumentParser()
@@ -30,7 +30,7 @@ cfg = config.Configuration(
     seed=42,
 )
 cat = pipeline.simulate(cfg)
-path = catalog.write_catalog(cat, f"{args.out}/my_prior_catalog.csv")
+path = catalog_io.write_catalog(cat, f"{args.out}/my_prior_catalog.csv")
 z = np.linspace(0.0, 5.0, 200)
 fig = plotting.plot_error_z(
     {"ET+CE, measured v, sigma_v = 0.01": ({"mine": cat}, 5.0)}, (z, pipeline.lensing_curve(z))

@@ -46,6 +46,8 @@ _PUBLIC = {
         "position",
     ),
     "jaxsiren.gw.fisher": ("Inverse", "MarginalFisher", "fisher_matrix", "invert_fisher", "marginal_fisher"),
+    "jaxsiren.gw.duty_cycle": ("with_duty_cycle",),
+    "jaxsiren.gw.localisation": ("sky_area",),
     "jaxsiren.gw.network": ("Network", "network", "snr", "whitened_strain"),
     "jaxsiren.gw.psd": ("NoiseCurve", "load_noise_curve", "noise_curve"),
     "jaxsiren.gw.waveform": (
@@ -59,7 +61,8 @@ _PUBLIC = {
         "strain_phase",
         "time_to_merger",
     ),
-    "jaxsiren.sirens.catalog": ("Catalog", "read_catalog", "simulate_catalog", "write_catalog"),
+    "jaxsiren.sirens.catalog": ("Catalog", "simulate_catalog"),
+    "jaxsiren.sirens.catalog_io": ("read_catalog", "write_catalog"),
     "jaxsiren.sirens.population": ("FiducialSFR", "HopkinsSFR", "KistlerSFR", "Population"),
     "jaxsiren.sirens.priors": (
         "DistanceError",

@@ -8,6 +8,7 @@ from scipy import stats
 import jaxsiren as js
 
 catalog = importlib.import_module("jaxsiren.sirens.catalog")
+catalog_io = importlib.import_module("jaxsiren.sirens.catalog_io")
 population = importlib.import_module("jaxsiren.sirens.population")
 
 
@@ -60,8 +61,8 @@ def test_determinism(cat, net_et):
 
 @pytest.mark.parametrize("suffix", [".csv", ".npz"])
 def test_round_trip(cat, tmp_path, suffix):
-    path = catalog.write_catalog(cat, tmp_path / f"cat{suffix}")
-    back = catalog.read_catalog(path)
+    path = catalog_io.write_catalog(cat, tmp_path / f"cat{suffix}")
+    back = catalog_io.read_catalog(path)
     for field in catalog.COLUMNS.values():
         np.testing.assert_array_equal(getattr(back, field), getattr(cat, field), err_msg=field)
     assert back.n_drawn == cat.n_drawn and back.metadata == cat.metadata
@@ -70,7 +71,7 @@ def test_round_trip(cat, tmp_path, suffix):
 
 def test_atomic_write_leaves_nothing_half_written(cat, tmp_path, monkeypatch):
     target = tmp_path / "cat.npz"
-    catalog.write_catalog(cat.subset(slice(0, 5)), target)
+    catalog_io.write_catalog(cat.subset(slice(0, 5)), target)
     before = target.read_bytes()
 
     def broken(*args, **kwargs):
@@ -78,28 +79,28 @@ def test_atomic_write_leaves_nothing_half_written(cat, tmp_path, monkeypatch):
 
     monkeypatch.setattr(np, "savez", broken)
     with pytest.raises(KeyboardInterrupt):
-        catalog.write_catalog(cat, target)
+        catalog_io.write_catalog(cat, target)
     assert target.read_bytes() == before  # the old file is intact
     assert [p.name for p in tmp_path.iterdir()] == ["cat.npz"]  # and no temporary is left
 
 
 def test_malformed_catalogs(cat, tmp_path):
-    path = catalog.write_catalog(cat.subset(slice(0, 3)), tmp_path / "c.csv")
+    path = catalog_io.write_catalog(cat.subset(slice(0, 3)), tmp_path / "c.csv")
     text = path.read_text().splitlines()
     bad = tmp_path / "bad.csv"
     bad.write_text("\n".join([text[0], text[1].replace("sigma_tot_Mpc", "sigma"), *text[2:]]))
     with pytest.raises(ValueError, match=r"bad.csv.*missing columns \['sigma_tot_Mpc'\]"):
-        catalog.read_catalog(bad)
+        catalog_io.read_catalog(bad)
     bad.write_text("\n".join(text[1:]))
     with pytest.raises(ValueError, match="bad.csv"):
-        catalog.read_catalog(bad)
+        catalog_io.read_catalog(bad)
     bad.write_text("\n".join([text[0], text[1], "1,2,3"]))
     with pytest.raises(ValueError, match="malformed catalog"):
-        catalog.read_catalog(bad)
+        catalog_io.read_catalog(bad)
     with pytest.raises(FileNotFoundError):
-        catalog.read_catalog(tmp_path / "none.csv")
+        catalog_io.read_catalog(tmp_path / "none.csv")
     with pytest.raises(ValueError, match=".csv or .npz"):
-        catalog.write_catalog(cat, tmp_path / "c.txt")
+        catalog_io.write_catalog(cat, tmp_path / "c.txt")
 
 
 def test_bad_arguments(net_et):

@@ -90,7 +90,7 @@ def test_cpu_compiler_options_change_no_number(pool, net_et_small, count_compile
     js.snr(ev, net_et_small), js.fisher_matrix(ev, net_et_small)
     for program, shared in (
         (network_module._snr_chunk, (net_et_small, True)),
-        (fisher_module._fisher_chunk, (net_et_small, fisher_module.PAPER_PARAMETERS, True)),
+        (fisher_module._fisher_chunk, (net_et_small, fisher_module.PAPER_PARAMETERS, True, False)),
     ):
         shared = as_traced(shared)
         with count_compiles() as n:

@@ -61,13 +61,9 @@ def network_description(net):
     ]
 
 
-def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--events", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=7)
-    args = parser.parse_args()
-
-    ev = jax.tree.map(np.asarray, bns_batch(args.events, seed=args.seed))
+def event_spec(n: int, seed: int):
+    """(events, ET+CE network, JSON spec for the peers) of `n` BNS events from `seed`."""
+    ev = jax.tree.map(np.asarray, bns_batch(n, seed=seed))
     net = js.network("ET+CE")
     events = {k: getattr(ev, k).tolist() for k in js.SOURCE_FIELDS}
     # The peers' conventions: ra = phi and dec = pi/2 - theta (at t = 0 the Earth-fixed and
@@ -80,7 +76,15 @@ def main():
         dl_gpc=(ev.dl / 1e3).tolist(),
         tc_sidereal_days=(ev.tc / SIDEREAL_DAY_S).tolist(),
     )
-    spec = {"n": args.events, "seed": args.seed, "events": events, "network": network_description(net)}
+    return ev, net, {"n": n, "seed": seed, "events": events, "network": network_description(net)}
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--events", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=7)
+    args = parser.parse_args()
+    ev, net, spec = event_spec(args.events, args.seed)
     (HERE / "events.json").write_text(json.dumps(spec))
 
     n = args.events

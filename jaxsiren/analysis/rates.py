@@ -32,6 +32,7 @@ from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
 from jaxsiren.analysis.inference import cosmology_fisher
 from jaxsiren.cosmology import Cosmology
+from jaxsiren.gw.duty_cycle import cycled, on_states, state_probabilities
 from jaxsiren.gw.fisher import invert_fisher, polarisation_fisher
 from jaxsiren.gw.network import Network, polarisation_snr2
 from jaxsiren.gw.waveform import SourceParams
@@ -79,6 +80,19 @@ def snr_quadratic(params, net: Network, **kw):
     """
     plus, cross = polarisation_snr2(params, net, **kw)
     return np.asarray(plus), 4.0 * np.asarray(cross)
+
+
+def observing_states(net: Network, quad) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """(A, B) of each source in each on/off state with a detector on, (S, n) each, and the
+    states' probabilities (S,), from per-detector `quad` ((n, n_det) each; `snr_quadratic`
+    with ``per_detector=True``). Without duty cycles: the network's (A, B), S = 1."""
+    if not cycled(net):
+        return tuple(np.asarray(x)[None] for x in quad), np.ones(1)
+    masks = on_states(net)
+    seen = masks.sum(-1) > 0  # none on: nothing detected, left out (as in the forecast)
+    masks = masks[seen]
+    prob = np.asarray(state_probabilities(net))[seen]
+    return tuple(masks @ np.asarray(x).T for x in quad), prob
 
 
 def snr_at(quad, v):
@@ -151,28 +165,32 @@ per event converges slowly (ET+CE, power-law jet, GBM, 4,096 sources, seeds 1-3:
 events for 1% on H0 without the tilt, 5.4-7.9 with it)."""
 
 
-def _tilted_table(table: RedshiftTable) -> tuple[RedshiftTable, float]:
+def tilted_table(table: RedshiftTable) -> tuple[RedshiftTable, float]:
     """The redshift table of q(z) = p(z)/(z + Z_TILT)/norm and norm."""
     proposal, norm = table_from_density(table.z, table.pdf / (table.z + Z_TILT))
     return proposal, float(norm)
 
 
 @functools.partial(jax.jit, static_argnames=("inst",))
-def _block_sums(quad, z, dl, r, key, iota, w, jet: Jet, inst: Instrument, threshold, flux_tau):
+def _block_sums(quad, prob, z, dl, r, key, iota, w, jet: Jet, inst: Instrument, threshold, flux_tau):
     """One block of sources on the inclination grid, reduced on the device.
 
-    Returns per source the isotropic averages of P_GW, P_GRB (not x in-view) and P_GW P_GRB,
-    per node the importance-weighted sum of P_GW P_GRB, and per source one node drawn
-    from its joint-detection weights (-1 where it has none). Padded sources carry r = 0.
+    `quad` is each source's (A, B) in each detector state, (S, block) each, and `prob` the
+    states' probabilities. Returns per source the isotropic averages of P_GW, P_GRB (not
+    x in-view) and P_GW P_GRB, each the expectation over the states; per node the
+    importance-weighted sum of P_GW P_GRB; and per source one (state, node) pair drawn
+    from its joint-detection weights (-1 where it has none), as one index state * N_IOTA
+    + node. Padded sources carry r = 0.
     """
     v = jnp.cos(iota)
-    p_gw = (snr_at(quad, v) > threshold).astype(float)
+    p_gw = (snr_at(quad, v) > threshold) * prob[:, None, None]  # (S, block, N_IOTA)
     p_grb = detection_probability(jet, inst, z[:, None], dl[:, None], v, tau=flux_tau, in_view=False)
     q = w * p_gw * p_grb
-    logits = jnp.where(q > 0, jnp.log(jnp.where(q > 0, q, 1.0)), -jnp.inf)
-    choice = jnp.where(jnp.any(q > 0, -1), jax.random.categorical(key, logits, axis=-1), -1)
-    both = jnp.sum(r[:, None] * p_gw * p_grb, 0)
-    return jnp.sum(w * p_gw, -1), jnp.sum(w * p_grb, -1), jnp.sum(q, -1), both, choice
+    flat = jnp.moveaxis(q, 0, 1).reshape(q.shape[1], -1)  # (block, S * N_IOTA)
+    logits = jnp.where(flat > 0, jnp.log(jnp.where(flat > 0, flat, 1.0)), -jnp.inf)
+    choice = jnp.where(jnp.any(flat > 0, -1), jax.random.categorical(key, logits, axis=-1), -1)
+    both = jnp.sum(r[:, None] * jnp.sum(p_gw, 0) * p_grb, 0)
+    return jnp.sum(w * jnp.sum(p_gw, 0), -1), jnp.sum(w * p_grb, -1), jnp.sum(flat, -1), both, choice
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -195,7 +213,8 @@ class GWSelection:
     weight: np.ndarray
     """Importance weight p(z)/q(z) of each source (`Z_TILT`)."""
     quad: tuple[np.ndarray, np.ndarray]
-    """`snr_quadratic` (A, B) of each source on `network`."""
+    """`snr_quadratic` (A, B) of each source on `network`, (n,) each; with duty cycles per
+    detector, (n, n_det) each (`observing_states`)."""
 
     @property
     def n_sources(self) -> int:
@@ -208,7 +227,7 @@ def gw_selection(key, *, network: Network, cosmo: Cosmology, population: Populat
     if not n_sources >= 100:
         raise ValueError(f"n_sources must be >= 100, got {n_sources}")
     key_src, _ = jax.random.split(key)
-    proposal, tilt_norm = _tilted_table(redshift_table(cosmo, population))
+    proposal, tilt_norm = tilted_table(redshift_table(cosmo, population))
     src = draw_sources(key_src, jnp.arange(n_sources), proposal, population, FlatPrior(), cosmo)
     params = jax.tree.map(np.asarray, src.params)
     z = np.asarray(src.z)
@@ -220,7 +239,7 @@ def gw_selection(key, *, network: Network, cosmo: Cosmology, population: Populat
         params=params,
         z=z,
         weight=tilt_norm * (z + Z_TILT),  # p(z)/q(z), exact: q = p/(z + Z_TILT)/norm
-        quad=snr_quadratic(params, network),
+        quad=snr_quadratic(params, network, per_detector=bool(cycled(network))),
     )
 
 
@@ -280,20 +299,24 @@ def joint_rates(
     else:
         _check_selection(selection, key, network, cosmo, population, n_sources)
     _, key_iota = jax.random.split(key)
-    params, z, r, quad = selection.params, selection.z, selection.weight, selection.quad
+    params, z, r = selection.params, selection.z, selection.weight
+    quad, prob = observing_states(network, selection.quad)
     iota = jnp.linspace(0.0, jnp.pi / 2, N_IOTA)
     trap = np.full(N_IOTA, float(iota[1] - iota[0]))
     trap[[0, -1]] *= 0.5
     w = jnp.asarray(trap) * jnp.sin(iota)  # isotropic density on [0, pi/2], integrates to 1
-    # Blocks of sources bound the (block, N_IOTA) grids in memory; one compiled program.
-    pad = -n_sources % _SOURCE_BLOCK
-    padded = [np.concatenate([x, np.repeat(x[-1:], pad)]) for x in (*quad, z, params.dl)]
+    # Blocks of sources bound the (S, block, N_IOTA) grids in memory; one compiled program.
+    block = max(64, _SOURCE_BLOCK >> int(np.ceil(np.log2(len(prob)))))
+    pad = -n_sources % block
+    padded = [np.concatenate([x, np.repeat(x[:, -1:], pad, 1)], 1) for x in quad]
+    padded += [np.concatenate([x, np.repeat(x[-1:], pad)]) for x in (z, params.dl)]
     padded.append(np.concatenate([r, np.zeros(pad)]))
     blocks = []
-    for lo in range(0, n_sources, _SOURCE_BLOCK):
-        a, b, zb, dlb, rb = (x[lo : lo + _SOURCE_BLOCK] for x in padded)
+    for lo in range(0, n_sources, block):
+        a, b = (x[:, lo : lo + block] for x in padded[:2])
+        zb, dlb, rb = (x[lo : lo + block] for x in padded[2:])
         key_b = jax.random.fold_in(key_iota, lo)
-        out = _block_sums((a, b), zb, dlb, rb, key_b, iota, w, jet, instrument, snr_threshold, flux_tau)
+        out = _block_sums((a, b), prob, zb, dlb, rb, key_b, iota, w, jet, instrument, snr_threshold, flux_tau)
         blocks.append(jax.tree.map(np.asarray, out))
     gw, grb, joint, _, choice = (np.concatenate([blk[k] for blk in blocks])[:n_sources] for k in range(5))
     both = sum(blk[3] for blk in blocks)
@@ -312,12 +335,15 @@ def joint_rates(
     z_cdf = np.cumsum(w_src[z_order]) / w_src.sum()
     # sigma(H0) per joint event: one inclination per jointly detectable source.
     hit = w_src > 0
-    v_hit = np.cos(iota_np[choice[hit]])
+    state, node = np.divmod(choice[hit], N_IOTA)
+    v_hit = np.cos(iota_np[node])
     ev = jax.tree.map(lambda x: x[hit], params)
     ev = dataclasses.replace(ev, v=v_hit)
-    # The (d_L, v) Fisher at the drawn inclination from the SNR quadratic form already
-    # computed (A = plus, B = 4 cross): no second pass over the strains (`polarisation_fisher`).
-    fim = polarisation_fisher(quad[0][hit], quad[1][hit] / 4.0, ev.dl, ev.v)
+    # The (d_L, v) Fisher at the drawn inclination and detector state from the SNR
+    # quadratic form already computed (A = plus, B = 4 cross): no second pass over the
+    # strains (`polarisation_fisher`).
+    a_hit, b_hit = (x[state, np.nonzero(hit)[0]] for x in quad)
+    fim = polarisation_fisher(a_hit, b_hit / 4.0, ev.dl, ev.v)
     err = distance_error(fim, ev.dl, ev.v, prior)
     budget = ErrorBudget() if error_budget is None else error_budget
     sigma = np.asarray(_total_errors(budget, err.sigma, z[hit], ev.dl, cosmo))
@@ -358,5 +384,7 @@ __all__ = [
     "gw_selection",
     "joint_rates",
     "snr_at",
+    "observing_states",
     "snr_quadratic",
+    "tilted_table",
 ]

@@ -44,6 +44,13 @@ class Detector(eqx.Module):
     noise: NoiseCurve
     noise_scale: float = 1.0
     """Amplitude scale a of the noise: S_n -> a^2 S_n (a design knob; 1 is the curve as shipped)."""
+    duty_cycle: float | None = None
+    """Fraction of the time the detector observes, independently of the others, in [0, 1]
+    (a leaf: `jaxsiren.gw.duty_cycle`); None: always on, the paper's assumption."""
+
+    def __check_init__(self):
+        if self.duty_cycle is not None:
+            check_range(f"duty_cycle of {self.name}", self.duty_cycle, 0.0, 1.0)
 
 
 def _site_basis(det: Detector, t: Float[ArrayLike, "*t"]):

@@ -90,30 +90,36 @@ def event_fisher(
     wrt: tuple[str, ...],
     earth_rotation: bool = True,
     vmap_detectors: bool = False,
+    per_detector: bool = False,
 ):
     """The (k, k) Fisher matrix of one event (scalar fields) over `wrt`: pure, for vmap/grad.
 
     `vmap_detectors`: see `jaxsiren.gw.network.whitened_strain` (same result to rounding).
     When no parameter of `wrt` moves the phase (the paper's (d_L, v), and psi), the
     Jacobian is that of the strain envelope (`needs_phase`): the unimodular phase factor
-    cancels in every entry, exactly.
+    cancels in every entry, exactly. ``per_detector=True``: (n_det, k, k), one matrix per
+    detector, which sum to the network's (what a duty cycle's on/off states need).
     """
     phase = needs_phase(wrt)
 
     def strains(theta):
         ev_theta = with_parameters(ev, wrt, theta)
-        return whitened_strain(ev_theta, net, earth_rotation, vmap_detectors, phase).reshape(-1)
+        return whitened_strain(ev_theta, net, earth_rotation, vmap_detectors, phase)
 
-    jac = jax.jacfwd(strains)(parameter_values(ev, wrt))  # complex (n_det * n_freq, k)
-    fim = jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))
+    jac = jax.jacfwd(strains)(parameter_values(ev, wrt))  # complex (n_det, n_freq, k)
+    if per_detector:
+        fim = jnp.real(jnp.einsum("dfi,dfj->dij", jnp.conj(jac), jac))
+    else:
+        jac = jac.reshape(-1, jac.shape[-1])
+        fim = jnp.real(jnp.einsum("fi,fj->ij", jnp.conj(jac), jac))
     # Symmetric by construction (the einsum rounds F_ij and F_ji apart, ~1e-12 relative).
-    return 0.5 * (fim + fim.T)
+    return 0.5 * (fim + jnp.swapaxes(fim, -1, -2))
 
 
 def _fisher_chunk(ev, shared):
-    net, wrt, earth_rotation = shared
+    net, wrt, earth_rotation, per_detector = shared
     by_vmap = detectors_by_vmap(ev)
-    return jax.vmap(lambda e: event_fisher(e, net, wrt, earth_rotation, by_vmap))(ev)
+    return jax.vmap(lambda e: event_fisher(e, net, wrt, earth_rotation, by_vmap, per_detector))(ev)
 
 
 def fisher_matrix(
@@ -122,9 +128,10 @@ def fisher_matrix(
     wrt: tuple[str, ...] = PAPER_PARAMETERS,
     *,
     earth_rotation: bool = True,
+    per_detector: bool = False,
     chunk_size: int = DEFAULT_CHUNK,
     devices=None,
-) -> Float[Array, "*n k k"]:
+) -> Float[Array, "*n k k"] | Float[Array, "*n n_det k k"]:
     """Network Fisher matrices of every event over `wrt`, shape ``ev.shape + (k, k)``.
 
     The default is the paper's (d_L [Mpc], v) block. ``earth_rotation=False`` holds the
@@ -133,12 +140,14 @@ def fisher_matrix(
     n_freq * k complex numbers), reused for any batch size and any detector angles.
     Concrete inputs are validated first. `devices` (default: every device JAX sees; see
     `jaxsiren._chunks.event_mesh`) shards the events over devices; the result is the same
-    on any number of them and stays sharded over the event axis.
+    on any number of them and stays sharded over the event axis. ``per_detector=True``
+    gives each detector's matrix, shape ``ev.shape + (n_det, k, k)``, at the same cost.
     """
     wrt = _check_wrt(wrt)
-    shared = (net, wrt, bool(earth_rotation))
+    shared = (net, wrt, bool(earth_rotation), bool(per_detector))
     fim, shape, mesh = map_events("jaxsiren.fisher_matrix", _fisher_chunk, ev, shared, chunk_size, devices)
-    return to_device(fim.reshape(*shape, len(wrt), len(wrt)), mesh)
+    k = len(wrt)
+    return to_device(fim.reshape(*shape, *((net.n_det,) if per_detector else ()), k, k), mesh)
 
 
 def polarisation_fisher(plus, cross, dl, v) -> Float[Array, "*n 2 2"]:

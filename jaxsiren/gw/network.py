@@ -323,11 +323,13 @@ def polarisation_snr2(
     net: Network,
     *,
     earth_rotation: bool = True,
+    per_detector: bool = False,
     chunk_size: int = DEFAULT_CHUNK,
     devices=None,
 ) -> tuple[Float[Array, "*n"], Float[Array, "*n"]]:
     """(P, X) of each event: its network SNR^2 at any inclination v = cos(iota) is
-    (1 + v^2)^2 P + 4 v^2 X (the field v of `ev` is not used).
+    (1 + v^2)^2 P + 4 v^2 X (the field v of `ev` is not used). ``per_detector=True``:
+    each (…, n_det), one pair per detector (they sum to the network's).
 
     Exact: the whitened envelope is a real amplitude times (1+v^2) F+ + 2 i v Fx with real
     patterns, so |h|^2 has no cross term. P and X are the SNR^2 of the plus and cross parts,
@@ -338,11 +340,14 @@ def polarisation_snr2(
     px, shape, mesh = map_events(
         "jaxsiren.polarisation_snr2", _polarisation_chunk, ev, shared, chunk_size, devices
     )
-    return tuple(to_device(px[:, k].reshape(shape), mesh) for k in range(2))
+    if per_detector:
+        return tuple(to_device(px[:, k].reshape(*shape, net.n_det), mesh) for k in range(2))
+    return tuple(to_device(px[:, k].sum(-1).reshape(shape), mesh) for k in range(2))
 
 
 def _polarisation_chunk(ev, shared):
-    """(P, X) of a chunk, (chunk, 2): plus part = envelope at v = 0, cross = (v=1 - 2 (v=0)) / 2.
+    """(P, X) per detector of a chunk, (chunk, 2, n_det): plus part = envelope at v = 0,
+    cross = (v=1 - 2 (v=0)) / 2.
 
     The two inclinations are one ``vmap`` over v: only the polarisation factor sees it, so
     the patterns and amplitudes are traced and computed once (written as two calls, the
@@ -358,6 +363,6 @@ def _polarisation_chunk(ev, shared):
 
         plus, both = jax.vmap(envelope)(jnp.array([0.0, 1.0]))
         cross = 0.5 * (both - 2.0 * plus)
-        return jnp.stack([jnp.sum(h.real**2 + h.imag**2) for h in (plus, cross)])
+        return jnp.stack([jnp.sum(h.real**2 + h.imag**2, axis=-1) for h in (plus, cross)])
 
     return jax.vmap(one)(ev)

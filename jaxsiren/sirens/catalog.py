@@ -4,15 +4,12 @@ Sources are drawn as a seeded stream (source i from ``fold_in(key, i)``), kept w
 network SNR exceeds the threshold, until exactly `n_events` are detected; the acceptance
 rate is n_events over the number drawn. Each detected event gets its (d_L, v) Fisher
 matrix, instrumental d_L error, 2 d_L/rho, lensing and total errors, and a mock observed
-distance d_obs ~ N(d_L, sigma_tot). A `Catalog` is a host-side data product (numpy) that
-writes and reads CSV (one row per event, units in the column names) and .npz, atomically.
+distance d_obs ~ N(d_L, sigma_tot). Detectors with a duty cycle observe each event or not,
+drawn from the seed; the SNR, the Fisher matrices and the sky area use only those on. A
+`Catalog` is a host-side data product (numpy); `jaxsiren.sirens.catalog_io` writes it.
 """
 
-import csv
 import dataclasses
-import io
-import json
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -20,9 +17,10 @@ import numpy as np
 from jaxsiren._checks import require_x64
 from jaxsiren._chunks import in_blocks
 from jaxsiren._compile import jit
-from jaxsiren._io import atomic_write
 from jaxsiren.cosmology import Cosmology, hubble_parameter
+from jaxsiren.gw.duty_cycle import cycled, draw_on, on_bits
 from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
+from jaxsiren.gw.localisation import SKY, sky_area
 from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
@@ -62,10 +60,14 @@ COLUMNS = {
     "sigma_redshift_Mpc": "sigma_redshift",
     "sigma_tot_Mpc": "sigma_tot",
     "d_obs_Mpc": "d_obs",
+    "detectors_on": "detectors_on",
 }
-OPTIONAL_COLUMNS = ("sigma_pv_Mpc", "sigma_redshift_Mpc")
-"""Columns a catalog written before the error budget lacks: read as zeros (its budget was
-the paper's, lensing alone)."""
+OPTIONAL_COLUMNS = ("sigma_pv_Mpc", "sigma_redshift_Mpc", "detectors_on")
+"""Columns a catalog written before the error budget and duty cycles lacks: read as zeros
+(its budget was the paper's, lensing alone) and `ALL_ON` (every detector observed)."""
+SKY_COLUMN = "omega90_deg2"
+"""The sky-area column, present only in catalogs simulated with ``sky_areas=True``."""
+SKY_CL = 0.9
 FORMAT = "jaxsiren-catalog-1"
 
 
@@ -107,9 +109,20 @@ class Catalog:
     """sigma_inst, sigma_lens, sigma_pv and sigma_redshift in quadrature [Mpc]."""
     d_obs: np.ndarray
     """Mock observed distance ~ N(d_L, sigma_tot) [Mpc]."""
+    detectors_on: np.ndarray
+    """Which detectors observed each event: bit I set for detector I (`on_bits`; `ALL_ON`,
+    -1, where all did: always so without duty cycles)."""
     n_drawn: int
     """Sources drawn to detect these events."""
     metadata: dict = dataclasses.field(default_factory=dict)
+    omega90: np.ndarray | None = None
+    """90% sky area [deg^2] from the GW signal alone (`sky_area` of the full Fisher matrix
+    of the detectors on, the nuisance priors but the sky's); None unless asked for."""
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every column by file name (units in the name), the sky area's if present."""
+        cols = {name: getattr(self, field) for name, field in COLUMNS.items()}
+        return cols if self.omega90 is None else {**cols, SKY_COLUMN: self.omega90}
 
     def __len__(self) -> int:
         return int(self.z.shape[0])
@@ -142,7 +155,8 @@ class Catalog:
     def subset(self, idx) -> "Catalog":
         """The events at `idx` (n_drawn and metadata unchanged)."""
         arrays = {f: getattr(self, f)[idx] for f in COLUMNS.values()}
-        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata)
+        sky = None if self.omega90 is None else self.omega90[idx]
+        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata, omega90=sky)
 
 
 def _grb_detected(key, idx: np.ndarray, src: Sources, jet: Jet, inst: Instrument) -> np.ndarray:
@@ -207,6 +221,7 @@ def simulate_catalog(
     counterpart: tuple[Jet, Instrument] | None = None,
     nuisance_prior: dict[str, float] | None = None,
     error_budget: ErrorBudget | None = None,
+    sky_areas: bool = False,
     devices=None,
 ) -> Catalog:
     """Draw sources until exactly `n_events` pass `snr_threshold`; errors and mock data for each.
@@ -228,6 +243,12 @@ def simulate_catalog(
     absent or inf = free). The metadata records both. `error_budget` (default: the
     paper's, lensing alone) adds its terms to each event's sigma_tot, and so to d_obs.
 
+    Detectors with a `duty_cycle` observe each source independently, drawn from the key
+    (`jaxsiren.gw.duty_cycle.draw_on`); the SNR, the Fisher matrix and the sky area use
+    those on (`detectors_on`). ``sky_areas=True`` adds each event's 90% sky area from
+    the full Fisher matrix (`omega90`; the nuisance priors but the sky's apply), which
+    costs a 9x9 Fisher matrix per event: about 20x the paper's (d_L, v) block.
+
     `devices` (default: every device JAX sees, under `jax.distributed` every process's)
     shards each batch's SNRs and the Fisher matrices over devices; the catalog is the
     same bit for bit on any number of devices or processes.
@@ -245,7 +266,8 @@ def simulate_catalog(
         raise ValueError(f"snr_threshold must be > 0, got {snr_threshold}")
     inclination = prior if inclination is None else inclination
     key_src, key_obs = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
-    key_grb = jax.random.fold_in(key, 2)
+    key_grb, key_duty = jax.random.fold_in(key, 2), jax.random.fold_in(key, 3)
+    duty = bool(cycled(network))
     table = redshift_table(cosmo, population)
     kept, drawn = [], 0
     n_kept = 0
@@ -255,8 +277,9 @@ def simulate_catalog(
         size = next_batch(n_events - n_kept, n_kept, drawn, batch_size)
         idx = np.arange(drawn, drawn + size)
         src = _draw_batch(key_src, idx, table, population, inclination, cosmo)
+        on = draw_on(key_duty, idx, network) if duty else np.ones((size, network.n_det), dtype=bool)
         if counterpart is None:
-            rho = np.asarray(snr(src.params, network, devices=devices))
+            rho = _observed_snr(src.params, network, on if duty else None, devices)
             hit = np.nonzero(rho > snr_threshold)[0]
         else:
             # The GRB first: it is cheap and rare (2.1e-4 of all mergers for the power-law
@@ -265,25 +288,30 @@ def simulate_catalog(
             grb = np.nonzero(_grb_detected(key_grb, idx, src, *counterpart))[0]
             rho = np.zeros(size)
             if grb.size:
-                rho[grb] = np.asarray(
-                    snr(jax.tree.map(lambda x, g=grb: np.asarray(x)[g], src.params), network, devices=devices)
-                )
+                rho[grb] = _observed_snr(_take(src.params, grb), network, on[grb] if duty else None, devices)
             hit = grb[rho[grb] > snr_threshold]
-        kept.append((idx[hit], jax.tree.map(lambda x, h=hit: np.asarray(x)[h], src), rho[hit]))
+        kept.append((idx[hit], _take(src, hit), rho[hit], on[hit]))
         n_kept += hit.size
         drawn += size
         if progress is not None:
             progress(min(n_kept, n_events), drawn)
-    index = np.concatenate([k[0] for k in kept])[:n_events]
-    src = jax.tree.map(lambda *xs: np.concatenate(xs)[:n_events], *[k[1] for k in kept])
-    rho = np.concatenate([k[2] for k in kept])[:n_events]
+    index, src, rho, on = (
+        jax.tree.map(lambda *xs: np.concatenate(xs)[:n_events], *k) for k in zip(*kept, strict=True)
+    )
     n_drawn = int(index[-1]) + 1
     params = src.params  # host arrays: the batched entry points reshape them with numpy
+    observed = on if duty else None
+    full = None
+    if nuisance_prior is not None or sky_areas:
+        full = _observed_fisher(params, network, ALL_PARAMETERS, observed, devices)
     if nuisance_prior is None:
-        fim = fisher_matrix(params, network, devices=devices)
+        fim = _observed_fisher(params, network, PAPER_PARAMETERS, observed, devices)
     else:
-        full = fisher_matrix(params, network, ALL_PARAMETERS, devices=devices)
         fim = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance_prior).fim
+    omega90 = None
+    if sky_areas:
+        sky_prior = {k: w for k, w in (nuisance_prior or {}).items() if k not in SKY}
+        omega90 = np.asarray(sky_area(full, params, ALL_PARAMETERS, sky_prior, SKY_CL))
     err = distance_error(fim, params.dl, params.v, prior, method, devices=devices)
     budget = ErrorBudget() if error_budget is None else error_budget
     sigma_0, s_lens, s_pv, s_z, s_tot, d_obs = _observe(
@@ -309,6 +337,7 @@ def simulate_catalog(
         sigma_redshift=s_z,
         sigma_tot=s_tot,
         d_obs=d_obs,
+        detectors_on=on_bits(on),
         n_drawn=n_drawn,
         metadata={
             "format": FORMAT,
@@ -316,9 +345,33 @@ def simulate_catalog(
             "nuisance_prior": None if nuisance_prior is None else dict(nuisance_prior),
             "counterpart": None if counterpart is None else [counterpart[0].profile, counterpart[1].name],
             "error_budget": budget_metadata(budget),
+            "duty_cycles": [None if d.duty_cycle is None else float(d.duty_cycle) for d in network.detectors],
+            "sky_areas": bool(sky_areas),
             **(metadata or {}),
         },
+        omega90=omega90,
     )
+
+
+def _take(tree, idx):
+    """The rows `idx` of every host array of `tree`."""
+    return jax.tree.map(lambda x: np.asarray(x)[idx], tree)
+
+
+def _observed_snr(params, network: Network, on, devices) -> np.ndarray:
+    """Network SNR of each source from the detectors `on` ((n, n_det) booleans; None: all)."""
+    if on is None:
+        return np.asarray(snr(params, network, devices=devices))
+    rho = np.asarray(snr(params, network, per_detector=True, devices=devices))
+    return np.sqrt(np.sum(np.where(on, rho**2, 0.0), axis=-1))
+
+
+def _observed_fisher(params, network: Network, wrt, on, devices):
+    """Fisher matrices over `wrt` from the detectors `on` (None: all, the network's own)."""
+    if on is None:
+        return fisher_matrix(params, network, wrt, devices=devices)
+    per = np.asarray(fisher_matrix(params, network, wrt, per_detector=True, devices=devices))
+    return np.einsum("nd,ndij->nij", on.astype(float), per)
 
 
 OBSERVE_BLOCK = 1024
@@ -347,63 +400,3 @@ def _observe_block(key, index, z, dl, sigma_inst, rho, cosmo, budget: ErrorBudge
     s_tot = total_error(sigma_inst, e.lensing, e.peculiar_velocity, e.redshift)
     noise = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i)))(index)
     return sigma_dl_0(dl, rho), e.lensing, e.peculiar_velocity, e.redshift, s_tot, dl + s_tot * noise
-
-
-def write_catalog(cat: Catalog, path: str | Path) -> Path:
-    """Write `cat` as CSV (``.csv``) or numpy archive (``.npz``), atomically."""
-    path = Path(path)
-    meta = {**cat.metadata, "n_drawn": cat.n_drawn, "n_events": len(cat)}
-    if path.suffix == ".npz":
-        arrays = {name: getattr(cat, field) for name, field in COLUMNS.items()}
-
-        def write(f):
-            np.savez(f, metadata=np.array(json.dumps(meta)), **arrays)
-
-        return atomic_write(path, write)
-    if path.suffix != ".csv":
-        raise ValueError(f"catalog files end in .csv or .npz, got {path.name!r}")
-    text = io.StringIO()
-    text.write(f"# {json.dumps(meta, sort_keys=True)}\n")
-    w = csv.writer(text, lineterminator="\n")
-    w.writerow(COLUMNS)
-    cols = [getattr(cat, field) for field in COLUMNS.values()]
-    for row in zip(*cols, strict=True):
-        w.writerow([str(int(x)) if i == 0 else repr(float(x)) for i, x in enumerate(row)])
-    return atomic_write(path, lambda f: f.write(text.getvalue().encode()))
-
-
-def read_catalog(path: str | Path) -> Catalog:
-    """Read a catalog written by `write_catalog` (CSV or .npz); a clear error if malformed."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no catalog file at {path}")
-    try:
-        if path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as data:
-                meta = json.loads(str(data["metadata"]))
-                present = {name: np.asarray(data[name]) for name in COLUMNS if name in data}
-        elif path.suffix == ".csv":
-            lines = path.read_text().splitlines()
-            if not lines or not lines[0].startswith("# "):
-                raise ValueError("first line must be the '# {metadata}' header")
-            meta = json.loads(lines[0][2:])
-            rows = list(csv.reader(lines[1:]))
-            header, body = rows[0], rows[1:]
-            table = np.array(body, dtype=float).reshape(len(body), len(header))
-            present = {name: table[:, header.index(name)] for name in COLUMNS if name in header}
-            if "index" in present:
-                present["index"] = present["index"].astype(np.int64)
-        else:
-            raise ValueError("catalog files end in .csv or .npz")
-    except (ValueError, KeyError, json.JSONDecodeError, IndexError, OSError) as exc:
-        raise ValueError(f"malformed catalog {path}: {exc}") from None
-    missing = [c for c in COLUMNS if c not in present and c not in OPTIONAL_COLUMNS]
-    if missing:
-        raise ValueError(f"malformed catalog {path}: missing columns {missing}")
-    n = present["z"].shape[0]
-    arrays = {field: present.get(name, np.zeros(n)) for name, field in COLUMNS.items()}
-    if meta.get("format") != FORMAT:
-        raise ValueError(f"malformed catalog {path}: format {meta.get('format')!r}, expected {FORMAT!r}")
-    n_drawn = int(meta.pop("n_drawn"))
-    meta.pop("n_events", None)
-    return Catalog(**arrays, n_drawn=n_drawn, metadata=meta)

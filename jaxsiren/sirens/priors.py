@@ -274,9 +274,10 @@ def distance_error(
     priors, quadrature otherwise).
 
     Never NaN: where Fisher plus prior is singular (v = 1 without a prior, method
-    "gaussian"), sigma is +inf and `singular` is True. The batch runs through one
-    compiled program of `chunk_size` events; a new sigma_v reuses it. `devices` (default:
-    every device JAX sees) shards the events over devices, as in `jaxsiren.snr`.
+    "gaussian"; a zero block, no detector on), sigma is +inf and `singular` is True. The
+    batch runs through one compiled program of `chunk_size` events; a new sigma_v reuses
+    it. `devices` (default: every device JAX sees) shards the events over devices, as in
+    `jaxsiren.snr`.
     """
     prior = FlatPrior() if prior is None else prior
     if method not in METHODS:
@@ -308,6 +309,10 @@ def _distance_error_chunk(batch, shared) -> DistanceError:
         # Mean shift: Sigma (0, p (m - v0)); its d_L component.
         bias = jnp.where(singular, 0.0, -g_dv / safe_det * p * (m - v0))
         return DistanceError(sigma=jnp.sqrt(var), bias=bias, singular=singular)
+    # No information on d_L (a zero block: no detector observed): sigma is +inf, computed
+    # through a unit block so that neither value nor gradient meets 1/0.
+    empty = ~(g_dd > 0.0)
+    g_dd, g_dv, g_vv = (jnp.where(empty, x, g) for x, g in ((1.0, g_dd), (0.0, g_dv), (1.0, g_vv)))
     kappa = jnp.maximum(g_vv - g_dv**2 / g_dd, 0.0)  # Schur complement; >= 0 up to round-off
     use_quad = gauss is None if quadrature is None else quadrature
     if use_quad:
@@ -317,5 +322,7 @@ def _distance_error_chunk(batch, shared) -> DistanceError:
     slope = g_dv / g_dd
     var = 1.0 / g_dd + slope**2 * var_v
     return DistanceError(
-        sigma=jnp.sqrt(var), bias=-slope * (mean_v - v0), singular=jnp.zeros(g_dd.shape, bool)
+        sigma=jnp.where(empty, jnp.inf, jnp.sqrt(var)),
+        bias=jnp.where(empty, 0.0, -slope * (mean_v - v0)),
+        singular=empty,
     )

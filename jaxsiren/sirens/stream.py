@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from jaxsiren._io import atomic_write, process_0_value, unreadable
-from jaxsiren.sirens.catalog import COLUMNS, Catalog, simulate_catalog
+from jaxsiren.sirens.catalog import COLUMNS, SKY_COLUMN, Catalog, simulate_catalog
 
 FORMAT = "jaxsiren-stream-1"
 INDEX = "index.json"
@@ -59,8 +59,8 @@ def _write_part(out: Path, p: int, cat: Catalog) -> dict:
     final = out / _part_name(p)
     tmp = Path(tempfile.mkdtemp(dir=out, prefix=f".{final.name}.", suffix=".tmp"))
     try:
-        for name, field in COLUMNS.items():
-            np.save(tmp / f"{name}.npy", np.ascontiguousarray(getattr(cat, field)), allow_pickle=False)
+        for name, column in cat.columns().items():
+            np.save(tmp / f"{name}.npy", np.ascontiguousarray(column), allow_pickle=False)
         if final.exists():  # a stale part of an unlisted earlier attempt
             shutil.rmtree(final)
         os.replace(tmp, final)
@@ -178,10 +178,17 @@ class StreamedCatalog:
 
         The parts are memory-mapped; the concatenation is one array of N values (8 MB per
         10^6 events)."""
-        names = {f: n for n, f in COLUMNS.items()}
+        names = {**{f: n for n, f in COLUMNS.items()}, "omega90": SKY_COLUMN}
         if field not in names:
             raise ValueError(f"unknown column {field!r}; one of {sorted(names)}")
+        if field == "omega90" and not self.has_sky_areas:
+            raise ValueError("this catalog has no sky areas: simulate it with sky_areas = true")
         return np.concatenate([self._load(p["name"], names[field]) for p in self.index["parts"]])
+
+    @property
+    def has_sky_areas(self) -> bool:
+        """Whether the parts hold the 90% sky-area column (``sky_areas = true``)."""
+        return bool(self.metadata.get("sky_areas", False))
 
     def _load(self, part: str, name: str) -> np.ndarray:
         path = self.path / part / f"{name}.npy"
@@ -194,12 +201,14 @@ class StreamedCatalog:
         """The parts as `Catalog`s, one at a time (memory-mapped columns)."""
         for p in self.index["parts"]:
             arrays = {field: self._load(p["name"], name) for name, field in COLUMNS.items()}
-            yield Catalog(**arrays, n_drawn=p["n_drawn"], metadata=self.metadata)
+            sky = self._load(p["name"], SKY_COLUMN) if self.has_sky_areas else None
+            yield Catalog(**arrays, n_drawn=p["n_drawn"], metadata=self.metadata, omega90=sky)
 
     def to_catalog(self) -> Catalog:
         """All parts joined into one in-memory `Catalog` (n_drawn summed over parts)."""
         arrays = {field: self.column(field) for field in COLUMNS.values()}
-        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata)
+        sky = self.column("omega90") if self.has_sky_areas else None
+        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata, omega90=sky)
 
 
 def open_stream(path: str | Path) -> StreamedCatalog:

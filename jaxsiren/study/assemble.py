@@ -13,6 +13,7 @@ import jax
 from jaxsiren.analysis.rates import IMPLIED_PRIOR_SOURCES, GWSelection, JointRates, gw_selection, joint_rates
 from jaxsiren.cosmology import FlatLambdaCDM
 from jaxsiren.gw.detectors import SITES, Site, site_detectors
+from jaxsiren.gw.duty_cycle import with_duty_cycle
 from jaxsiren.gw.network import Network, network
 from jaxsiren.gw.psd import load_noise_curve, noise_curve
 from jaxsiren.sirens.counterpart import Instrument, Jet, instrument, jet
@@ -128,7 +129,13 @@ def same_joint_rates(a: Configuration, b: Configuration) -> bool:
 
 
 def network_of(cfg: Configuration, **grid) -> Network:
-    """The configuration's network: a named one, or its ``[[network.detector]]`` list."""
+    """The configuration's network: a named one, or its ``[[network.detector]]`` list, with
+    the configuration's duty cycle on every detector (none: always on)."""
+    net = _detectors_of(cfg, **grid)
+    return net if cfg.duty_cycle is None else with_duty_cycle(net, cfg.duty_cycle)
+
+
+def _detectors_of(cfg: Configuration, **grid) -> Network:
     spec = cfg.network
     if not isinstance(spec, NetworkSpec):
         return network(spec, **grid)

@@ -181,6 +181,12 @@ class Configuration:
     """The ``[error_budget]`` table (`ERROR_BUDGET_KEYS`): v_pec_km_s [km/s], sigma_z,
     sigma_z0_phot, delensing, form; absent keys as `jaxsiren.ErrorBudget`'s defaults (the
     paper's budget: lensing alone)."""
+    duty_cycle: float | None = None
+    """Every detector's duty cycle in [0, 1], on and off independently (None: always on, the
+    paper's; `jaxsiren.gw.duty_cycle`; 0.85 in the "-realistic" presets)."""
+    sky_areas: bool = False
+    """Give each catalog event its 90% sky area (`Catalog.omega90`; a 9x9 Fisher matrix
+    per event, ~20x the paper's (d_L, v) block)."""
     implied_prior_sources: int = 16_384
     """Sources drawn to compute the prior "implied" (default:
     `jaxsiren.analysis.rates.IMPLIED_PRIOR_SOURCES`); fewer make a faster, noisier prior
@@ -257,6 +263,10 @@ class Configuration:
             raise bad("local_rate", "a number in (0, 100000] [Gpc^-3 yr^-1]")
         if self.error_budget is not None:
             _check_error_budget(self.error_budget)
+        if self.duty_cycle is not None:
+            _number("duty_cycle", self.duty_cycle, 0.0, 1.0)
+        if not isinstance(self.sky_areas, bool):
+            raise bad("sky_areas", "true or false")
         n = self.implied_prior_sources
         if not isinstance(n, int) or isinstance(n, bool) or not (256 <= n <= 10**7):
             raise bad("implied_prior_sources", "an integer in [256, 10000000]")
@@ -397,11 +407,19 @@ for _k in _PAPER:
     PRESETS[f"{_k}-full-budget"] = _PAPER[_k].replace(
         name=f"{_k}-full-budget", error_budget=dict(FULL_BUDGET)
     )
+# And with every detector observing 85% of the time, independently (GWFAST's and the ET
+# design study's assumption).
+REALISTIC_DUTY_CYCLE = 0.85
+for _k in _PAPER:
+    PRESETS[f"{_k}-realistic"] = PRESETS[f"{_k}-full-budget"].replace(
+        name=f"{_k}-realistic", duty_cycle=REALISTIC_DUTY_CYCLE
+    )
 
 
 def preset(name: str) -> Configuration:
     """A named configuration: A, B, C, D, X-measured, B-jet, D-jet, B-kistler, B-hopkins,
-    X-marginalised, B-jet-gbm, B-gaussian-jet-gbm, B-jet-theseus, D-jet-gbm, X-full-budget."""
+    X-marginalised, B-jet-gbm, B-gaussian-jet-gbm, B-jet-theseus, D-jet-gbm, X-full-budget,
+    X-realistic (the full budget and 85% duty cycles)."""
     if name not in PRESETS:
         raise ValueError(f"unknown configuration {name!r}; presets are {sorted(PRESETS)}")
     return PRESETS[name]

@@ -29,6 +29,7 @@ from jaxsiren.analysis.inference import (
 from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
 from jaxsiren.gw.detectors import et_triangle
 from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
+from jaxsiren.gw.localisation import area_fraction_below
 from jaxsiren.gw.network import network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.catalog import Catalog, simulate_catalog
@@ -151,6 +152,7 @@ def _simulation_arguments(cfg: Configuration, batch_size: int | None, implied=No
         counterpart=pair,
         nuisance_prior=cfg.nuisance_widths,
         error_budget=error_budget_of(cfg),
+        sky_areas=cfg.sky_areas,
     )
 
 
@@ -290,6 +292,26 @@ def fisher_summary(cat: Catalog | StreamedCatalog, cfg: Configuration, errors: s
         z, _, sigma = catalog_data(cat, errors)
     s = np.asarray(fisher_sigmas(cosmo, z, sigma))
     return {"sigma_H0_over_H0": float(s[0] / cfg.H0), "sigma_Om": float(s[1])}
+
+
+SKY_QUANTILES = (0.1, 0.5, 0.9)
+SKY_LIMITS_DEG2 = (1.0, 10.0, 100.0)
+
+
+def sky_area_summary(cat: Catalog | StreamedCatalog) -> dict:
+    """Quantiles of the catalog's 90% sky areas [deg^2] and the fractions below 1, 10 and
+    100 deg^2; empty for a catalog simulated without sky areas."""
+    if isinstance(cat, StreamedCatalog):
+        area = cat.column("omega90") if cat.has_sky_areas else None
+    else:
+        area = cat.omega90
+    if area is None:
+        return {}
+    area = np.asarray(area)
+    return {
+        "omega90_deg2_quantiles": {f"{q:g}": float(np.quantile(area, q)) for q in SKY_QUANTILES},
+        "omega90_fraction_below_deg2": area_fraction_below(area, SKY_LIMITS_DEG2),
+    }
 
 
 MARGINALISATIONS = {
