@@ -64,7 +64,7 @@ def _configuration(target: str):
 
 
 def _catalog_and_config(path: str):
-    from jaxsiren.sirens.catalog import read_catalog
+    from jaxsiren.sirens.catalog_io import read_catalog
     from jaxsiren.study.config import Configuration
 
     cat = read_catalog(path)
@@ -96,7 +96,7 @@ def cmd_reproduce(args, say):
 def cmd_simulate(args, say):
     from tqdm import tqdm
 
-    from jaxsiren.sirens.catalog import write_catalog
+    from jaxsiren.sirens.catalog_io import write_catalog
     from jaxsiren.study import pipeline
 
     cfg = _configuration(args.target)
@@ -130,6 +130,7 @@ def cmd_simulate(args, say):
         mean, std = cat.snr_stats()
     bar.close()
     fit = pipeline.fisher_summary(cat, cfg)
+    sky = pipeline.sky_area_summary(cat)
     if args.json:
         summary = {
             "configuration": cfg.name,
@@ -137,13 +138,18 @@ def cmd_simulate(args, say):
             "n_drawn": cat.n_drawn,
             "snr_mean": mean,
             **fit,
+            **sky,
             "out": str(out),
         }
         say(json.dumps(summary))
         return
+    where = ""
+    if sky:
+        q = sky["omega90_deg2_quantiles"]
+        where = f"Omega_90 median {q['0.5']:.3g} deg^2 (10-90%: {q['0.1']:.3g}-{q['0.9']:.3g}), "
     say(
         f"{cfg.name}: {len(cat)} events, acceptance {cat.acceptance_rate:.1%}, SNR {mean:.2f} ± {std:.2f}, "
-        f"Fisher sigma(H0)/H0 {fit['sigma_H0_over_H0']:.3%}, {time.perf_counter() - t0:.1f} s -> {out}"
+        f"Fisher sigma(H0)/H0 {fit['sigma_H0_over_H0']:.3%}, {where}{time.perf_counter() - t0:.1f} s -> {out}"
     )
 
 
@@ -241,17 +247,31 @@ def cmd_design(args, say):
         raise ValueError("design: give --free KNOBS and/or --sigma-v-for TARGET")
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"output directory {out} is a file")
-    design = dz.Design.from_config(cfg)
+    design = dz.Design.from_config(
+        cfg, observing_years=args.per_year, counterpart_fraction=args.counterpart_fraction
+    )
     # Knobs are checked before anything is computed: a misspelt one costs no forecast.
     knobs = optimise.parse_knobs(design, args.free, box_deg=args.box_deg) if args.free else ()
-    sample = dz.population_sample(cfg, jax.random.key(cfg.seed), int(args.n_sources))
+    # Per year with a counterpart model: the GRB-selected events are nearby and rare, so the
+    # sample is drawn from the joint rates' tilted proposal (`population_sample`).
+    tilt = args.per_year is not None and design.counterpart is not None
+    sample = dz.population_sample(cfg, jax.random.key(cfg.seed), int(args.n_sources), tilt=tilt)
     res = {"configuration": cfg.to_dict(), "n_sources": int(args.n_sources), "tau": dz.DEFAULT_TAU}
     base = dz.forecast(design, sample)
-    res["initial"] = {"sigma_H0_over_H0": float(base.sigma_H0_over_H0), "sigma_Om": float(base.sigma_Om)}
+    res["initial"] = {
+        "sigma_H0_over_H0": float(base.sigma_H0_over_H0),
+        "sigma_Om": float(base.sigma_Om),
+        "n_events": float(base.n_events),
+    }
+    size = (
+        f"{args.per_year:g} yr of observing ({res['initial']['n_events']:.4g} bright sirens expected)"
+        if args.per_year is not None
+        else f"{cfg.n_events} events"
+    )
     lines = [
         f"# Design study: {cfg.name} ({cfg.network_name})",
         "",
-        f"{args.n_sources} sources (seed {cfg.seed}), smooth selection tau = {dz.DEFAULT_TAU}; "
+        f"{args.n_sources} sources (seed {cfg.seed}), smooth selection tau = {dz.DEFAULT_TAU}, {size}; "
         f"initial sigma(H0)/H0 = {res['initial']['sigma_H0_over_H0']:.4%}.",
         "",
     ]
@@ -315,16 +335,17 @@ def _design_studies(args, say, out: Path):
     res = design_studies.run_studies(fast=args.fast, seed=args.seed or 0)
     res["wall_time_s"] = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
-    o = res["ce_aus_orientation"]
-    fig = plotting.plot_design_scan(
-        o["scan"]["gamma"],
-        o["scan"]["sigma"],
-        o["scan"]["slope"],
-        "gamma of CE-AUS [deg]",
-        o["gamma_only"]["best"]["optimum"][0],
-        180 / math.pi,
-    )
-    plotting.save(fig, out / "ce_aus_gamma")
+    for tag, name in design_studies.FIGURES.items():
+        o = res[tag]["ce_aus_orientation"]
+        fig = plotting.plot_design_scan(
+            o["scan"]["gamma"],
+            o["scan"]["sigma"],
+            o["scan"]["slope"],
+            "gamma of CE-AUS [deg]",
+            o["gamma_only"]["best"]["optimum"][0],
+            180 / math.pi,
+        )
+        plotting.save(fig, out / name)
     text = design_studies.render_studies(res)
     text += (
         f"\nRun: `jaxsiren design --preset{' --fast' if args.fast else ''}`, {res['wall_time_s']:.0f} s.\n"
@@ -388,6 +409,17 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--fast", action="store_true", help="with --preset: 512 sources per sample, coarse grids")
     d.add_argument("--free", help="knobs, e.g. gamma:CE-AUS,lat:CE-AUS,lon:CE-AUS,noise:ET1,sigma_v")
     d.add_argument("--sigma-v-for", type=float, help="find the sigma_v giving this sigma(H0)/H0")
+    d.add_argument(
+        "--per-year",
+        type=float,
+        metavar="YEARS",
+        help="fixed observing time instead of a fixed catalog: N from the rate, selection, duty cycles",
+    )
+    d.add_argument(
+        "--counterpart-fraction",
+        type=float,
+        help="with --per-year and no jet/instrument: the fraction of detections that are bright sirens",
+    )
     d.add_argument("--n-sources", type=int, default=4096)
     d.add_argument("--starts", type=int, default=3)
     d.add_argument("--box-deg", type=float, default=10.0, help="half-width of the lat/lon box [deg]")

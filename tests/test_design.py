@@ -140,7 +140,7 @@ def test_no_nan_at_the_edges(setup_c):
         ),
     )
     terms = dz.forecast_terms(design, edited)
-    assert float(terms.snr[0]) > 100 and float(terms.weight[1]) < 1e-9
+    assert float(terms.snr[0, 0]) > 100 and float(terms.weight[0, 1]) < 1e-9
     fc, grad = js.forecast_gradient(design, edited)
     assert np.isfinite(float(fc.sigma_H0_over_H0))
     for leaf in jax.tree.leaves(grad):
@@ -183,8 +183,8 @@ def test_counterpart_design_gradients_reach_the_jet(cosmo):
     terms = dz.forecast_terms(design, sample)
     v = dz.inclination_of(design, sample.xi)
     p_grb = counterpart.detection_probability(*design.counterpart, sample.z, sample.params.dl, v)
-    gw = jax.scipy.special.ndtr(terms.snr - design.snr_threshold)
-    np.testing.assert_allclose(np.asarray(terms.weight), np.asarray(gw * p_grb), rtol=1e-12)
+    gw = jax.scipy.special.ndtr(terms.snr[0] - design.snr_threshold)
+    np.testing.assert_allclose(np.asarray(terms.weight[0]), np.asarray(gw * p_grb), rtol=1e-12)
     fn = lambda d: js.forecast(d, sample).sigma_H0_over_H0  # noqa: E731
     _, grad = js.forecast_gradient(design, sample)
     for get in (lambda d: d.counterpart[0].theta_c, lambda d: d.counterpart[0].l_core):

@@ -22,9 +22,16 @@ Estimator (fixed-sample Monte Carlo, reparameterised). The sources are drawn onc
 * with a counterpart model (`Design.counterpart` = (jet, instrument)) the sources are
   isotropic, $v_i = \Phi(\xi_i)$, and $w_i$ is multiplied by the GRB's detection
   probability (`counterpart.detection_probability`, smooth), so gradients reach the jet;
+* detectors with duty cycles: every quantity above per on/off state of the detectors
+  (`jaxsiren.gw.duty_cycle`), the weights times the state's probability (the exact
+  expectation, smooth in the duty cycles);
 * the expected cosmology Fisher of a catalog of N detected events,
   $F = N \sum_i w_i J_i J_i^T/\sigma_{tot,i}^2 / \sum_i w_i$ with $J_i = \partial d_L(z_i)/
-  \partial(H_0, \Omega_m)$ at the fiducial cosmology.
+  \partial(H_0, \Omega_m)$ at the fiducial cosmology. N is `n_events`, or with
+  `observing_years` T the events T brings, $N = R_0 T\, \dot N_1\, \bar w\, f_c$: the
+  local rate, the all-sky mergers per year per unit rate, the mean weight (GW selection,
+  duty cycles and the GRB's detection probability) and `counterpart_fraction` $f_c$, so
+  that a network is compared at a fixed time, as it is bought.
 
 Default tau = 1: the matched-filter SNR of a real detection scatters about the optimal SNR
 with unit variance, so Phi(rho - rho_th) is the probability that a source of optimal SNR
@@ -49,7 +56,9 @@ from jaxtyping import Array
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh
 from jaxsiren._compile import jit
+from jaxsiren.analysis.rates import DEFAULT_LOCAL_RATE, Z_TILT, bns_rate_per_yr, tilted_table
 from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
+from jaxsiren.gw.duty_cycle import on_states, state_probabilities
 from jaxsiren.gw.fisher import fisher_matrix
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
@@ -76,10 +85,12 @@ class Design(eqx.Module):
     """The continuous knobs of a study (pytree leaves) and its structural choices (static).
 
     Leaves: ``network.detectors[k].latitude / .longitude / .gamma / .zeta / .noise_scale``
-    (rad; noise_scale a: S_n -> a^2 S_n), ``network.f_low`` [Hz] (the inner products' lower
-    limit, >= the grid's start f_lower), `sigma_v`, `sigma_iota` [rad], `snr_threshold`,
-    `n_events`. The detectors' noise tables and the quadrature grids are leaves too but are
-    held fixed by `forecast` (zero gradient).
+    (rad; noise_scale a: S_n -> a^2 S_n) and ``.duty_cycle`` (where not None),
+    ``network.f_low`` [Hz] (the inner products' lower limit, >= the grid's start f_lower),
+    `sigma_v`, `sigma_iota` [rad], `snr_threshold`, `n_events` or `observing_years`,
+    `local_rate`, `counterpart_fraction`, and the `error_budget`'s numbers. The detectors'
+    noise tables and the quadrature grids are leaves too but are held fixed by `forecast`
+    (zero gradient).
     """
 
     network: Network
@@ -88,8 +99,8 @@ class Design(eqx.Module):
     sigma_iota: float | Array
     """Width of the Gaussian jet [rad] (prior "jet")."""
     snr_threshold: float | Array
-    n_events: float | Array
-    """Detected events in the catalog (the paper: 1,000)."""
+    n_events: float | Array | None
+    """Detected events in the catalog (the paper: 1,000); None with `observing_years`."""
     prior: str = eqx.field(static=True, default="face_on")
     """"face_on", "measured_v", "jet" (as `Configuration.prior`) or "implied" (then
     `analysis_prior` is the prior, e.g. ``joint_rates(...).prior``)."""
@@ -101,6 +112,15 @@ class Design(eqx.Module):
     error_budget: ErrorBudget = eqx.field(default_factory=ErrorBudget)
     """Lensing, peculiar-velocity and host-redshift terms; its numbers are leaves (default:
     the paper's budget, lensing alone)."""
+    observing_years: float | Array | None = None
+    """Observing time T [yr]. Given, the catalog holds the events T years bring (module
+    docstring) instead of `n_events`."""
+    local_rate: float | Array = DEFAULT_LOCAL_RATE
+    """Local BNS merger rate R0 [Gpc^-3 yr^-1] of a per-year forecast."""
+    counterpart_fraction: float | Array | None = None
+    """The fraction of detected mergers that get a counterpart and a host redshift, in
+    (0, 1]: a per-year forecast without a counterpart model needs it (with one, it is a
+    further factor on the GRB's detection probability, e.g. the chance of a host redshift)."""
 
     def __check_init__(self):
         if self.prior not in PRIOR_KINDS:
@@ -110,12 +130,29 @@ class Design(eqx.Module):
         check_range("sigma_v", self.sigma_v, 0.0, 1.0, lo_open=True)
         check_range("sigma_iota [rad]", self.sigma_iota, 0.0, np.pi / 2, lo_open=True)
         check_range("snr_threshold", self.snr_threshold, 0.0, np.inf, lo_open=True, hi_open=True)
-        check_range("n_events", self.n_events, 0.0, np.inf, lo_open=True, hi_open=True)
+        if self.observing_years is None:
+            if self.n_events is None:
+                raise ValueError("a design needs n_events or observing_years")
+            check_range("n_events", self.n_events, 0.0, np.inf, lo_open=True, hi_open=True)
+            return
+        check_range("observing_years [yr]", self.observing_years, 0.0, np.inf, lo_open=True, hi_open=True)
+        check_range("local_rate [Gpc^-3 yr^-1]", self.local_rate, 0.0, np.inf, lo_open=True, hi_open=True)
+        if self.counterpart is None and self.counterpart_fraction is None:
+            raise ValueError(
+                "a per-year forecast needs a counterpart model (counterpart=(jet, instrument)) or "
+                "counterpart_fraction in (0, 1]: not every GW detection is a bright siren"
+            )
+        if self.counterpart_fraction is not None:
+            check_range("counterpart_fraction", self.counterpart_fraction, 0.0, 1.0, lo_open=True)
 
     @classmethod
-    def from_config(cls, cfg: Configuration, **grid) -> "Design":
+    def from_config(
+        cls, cfg: Configuration, *, observing_years=None, counterpart_fraction=None, **grid
+    ) -> "Design":
         """The design of a configuration (its network, prior widths, threshold, catalog size,
-        counterpart; prior "implied" is computed once here by `joint_rates`)."""
+        counterpart; prior "implied" is computed once here by `joint_rates`). With
+        `observing_years` the catalog is the events of that time at the configuration's
+        local rate (`counterpart_fraction` as `Design`'s)."""
         net = network_of(cfg, **grid)
         implied = joint_rates_of(cfg, **grid).prior if cfg.prior == "implied" else None
         return cls(
@@ -128,6 +165,9 @@ class Design(eqx.Module):
             counterpart=counterpart_of(cfg),
             analysis_prior=implied,
             error_budget=error_budget_of(cfg),
+            observing_years=None if observing_years is None else float(observing_years),
+            local_rate=float(cfg.local_rate),
+            counterpart_fraction=None if counterpart_fraction is None else float(counterpart_fraction),
         )
 
 
@@ -146,14 +186,23 @@ class PopulationSample(eqx.Module):
     dl_jacobian: Array
     """d d_L/d(H0, Om) at each z [Mpc per (km/s/Mpc), Mpc], shape (n, 2)."""
     cosmo: FlatLambdaCDM
+    mergers_per_yr_per_local_rate: Array
+    """All-sky mergers per observer-frame year of the population on (0, z_max) for a
+    local rate of 1 Gpc^-3 yr^-1 (`bns_rate_per_yr`): what a per-year forecast scales."""
+    importance: Array
+    """p(z)/q(z) of each source: 1, or with ``tilt=True`` the weight of a draw from the
+    tilted q(z) ~ p(z)/(z + Z_TILT) of the joint rates (rare nearby events)."""
 
 
-def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSample:
+def population_sample(cfg: Configuration, key, n_sources: int, *, tilt: bool = False) -> PopulationSample:
     """`n_sources` sources of the configuration's population (seeded by `key`).
 
     The same stream as `simulate_catalog` with the same key (source i from
     ``fold_in(fold_in(key, 0), i)``, its inclination deviate the one the catalog's prior
-    draws from), so a forecast and a catalog see the same sources.
+    draws from), so a forecast and a catalog see the same sources. ``tilt=True`` draws
+    the redshifts from the joint rates' tilted proposal instead, each source weighted by
+    p/q (`importance`): for GRB-selected events, nearby and rare, whose fraction an
+    untilted sample of thousands estimates from a handful of sources.
     """
     require_x64("jaxsiren.population_sample")
     if not isinstance(n_sources, int) or n_sources < 1:
@@ -161,7 +210,11 @@ def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSamp
     cosmo, pop = cosmology_of(cfg), population_of(cfg)
     key_src = jax.random.fold_in(key, 0)
     index = np.arange(n_sources)  # host indices: the draw program's blocks, no iota program
-    src = draw_sources(key_src, index, redshift_table(cosmo, pop), pop, FaceOnPrior(1.0), cosmo)
+    table = redshift_table(cosmo, pop)
+    if tilt:
+        table, tilt_norm = tilted_table(table)
+    src = draw_sources(key_src, index, table, pop, FaceOnPrior(1.0), cosmo)
+    importance = tilt_norm * (np.asarray(src.z) + Z_TILT) if tilt else np.ones(n_sources)
     return PopulationSample(
         params=src.params,
         z=src.z,
@@ -170,6 +223,8 @@ def population_sample(cfg: Configuration, key, n_sources: int) -> PopulationSamp
         hubble=hubble_parameter(cosmo, src.z),
         dl_jacobian=_distance_jacobian(np.array([cosmo.H0, cosmo.Om], dtype=float), src.z),
         cosmo=cosmo,
+        mergers_per_yr_per_local_rate=jnp.asarray(bns_rate_per_yr(cosmo, pop, 1.0)),
+        importance=jnp.asarray(importance),
     )
 
 
@@ -211,17 +266,26 @@ class Forecast(eqx.Module):
     """Selection-weighted mean total (instrumental and the error budget) sigma_dL/d_L."""
     fisher: Array
     """The expected (H0, Om) Fisher matrix of the catalog."""
+    n_events: Array
+    """Events in the catalog: `Design.n_events`, or the expected number of bright sirens
+    in `Design.observing_years`."""
 
 
 class EventTerms(eqx.Module):
-    """Per-source quantities of a forecast (`forecast_terms`)."""
+    """Per-source quantities of a forecast (`forecast_terms`), shape (S, n): one row per
+    on/off state of the detectors (`jaxsiren.gw.duty_cycle.on_states`; S = 1, every
+    detector on, without duty cycles)."""
 
     snr: Array
     weight: Array
+    """Detection weight of the source in the state, times the state's probability."""
     sigma_inst: Array
     sigma_tot: Array
     fisher_dl_v: Array
-    """(n, 2, 2) Fisher blocks over (d_L [Mpc], v)."""
+    """(S, n, 2, 2) Fisher blocks over (d_L [Mpc], v) of the detectors on."""
+    state_probability: Array
+    """(S,) probability of each state (sum: 1 less the chance that every detector is off,
+    a state left out: it detects nothing)."""
 
 
 def _freeze_tables(net: Network) -> Network:
@@ -234,47 +298,83 @@ def _freeze_tables(net: Network) -> Network:
 def forecast_terms(
     design: Design, sample: PopulationSample, tau=DEFAULT_TAU, chunk_size=DEFAULT_CHUNK, devices=None
 ):
-    """Per-source SNR, selection weight, errors and Fisher blocks (traceable; see `forecast`)."""
+    """Per-source SNR, selection weight, errors and Fisher blocks in every on/off state of
+    the detectors (traceable; see `forecast`)."""
     net = _freeze_tables(design.network)
     v = inclination_of(design, sample.xi)
     ev = eqx.tree_at(lambda p: p.v, sample.params, v)
+    # The on/off states with a detector on (static): with none on, nothing is detected
+    # (weight 0 in the hard-cut limit), so that state adds nothing and is left out.
+    masks = on_states(net)
+    seen = masks.sum(-1) > 0
+    masks = masks[seen]
+    n_states, n = masks.shape[0], v.shape[0]
     # Traced here: fisher_matrix runs its chunk program under lax.map, rematerialised.
-    fim = fisher_matrix(ev, net, ("dl", "v"), chunk_size=chunk_size, devices=devices)
+    if n_states == 1:
+        fim = fisher_matrix(ev, net, ("dl", "v"), chunk_size=chunk_size, devices=devices)[None]
+    else:  # the detectors' blocks, summed over those on in each state
+        per = fisher_matrix(ev, net, ("dl", "v"), per_detector=True, chunk_size=chunk_size, devices=devices)
+        fim = jnp.einsum("sd,ndij->snij", masks, per)
+    prob = state_probabilities(net)[seen]
     # rho^2 = (h|h) = d_L^2 Gamma_dd exactly (d h/d d_L = -h/d_L); guarded for a zero block.
-    g_dd = jnp.maximum(fim[:, 0, 0], 1e-300)
+    g_dd = jnp.maximum(fim[..., 0, 0], 1e-300)
     snr = ev.dl * jnp.sqrt(g_dd)
-    weight = ndtr((snr - design.snr_threshold) / tau)
+    weight = ndtr((snr - design.snr_threshold) / tau) * prob[:, None]
     if design.counterpart is not None:
         # GW and GRB both detected (the GRB's smooth probability, in view included).
         weight = weight * detection_probability(*design.counterpart, sample.z, ev.dl, v)
     analysis = analysis_prior_of(design)
-    err = distance_error(fim, ev.dl, v, analysis, chunk_size=chunk_size, devices=devices)
-    sigma_tot = design.error_budget.total_at(err.sigma, sample.z, ev.dl, sample.ddl_dz, sample.hubble)
-    return EventTerms(snr=snr, weight=weight, sigma_inst=err.sigma, sigma_tot=sigma_tot, fisher_dl_v=fim)
+    tiled = jnp.tile(ev.dl, n_states), jnp.tile(v, n_states)
+    err = distance_error(fim.reshape(-1, 2, 2), *tiled, analysis, chunk_size=chunk_size, devices=devices)
+    sigma_inst = err.sigma.reshape(n_states, n)
+    sigma_tot = design.error_budget.total_at(sigma_inst, sample.z, ev.dl, sample.ddl_dz, sample.hubble)
+    return EventTerms(
+        snr=snr,
+        weight=weight,
+        sigma_inst=sigma_inst,
+        sigma_tot=sigma_tot,
+        fisher_dl_v=fim,
+        state_probability=prob,
+    )
 
 
 def _forecast(design, sample, tau, chunk_size, mesh):
     t = forecast_terms(design, sample, tau, chunk_size, mesh)
+    t = eqx.tree_at(lambda x: x.weight, t, t.weight * sample.importance)
     dl = sample.params.dl
     w_sum = jnp.sum(t.weight)
     safe = jnp.maximum(w_sum, 1e-300)  # no source detectable: zero information, not NaN
     jac = sample.dl_jacobian
-    per_event = jac[:, :, None] * jac[:, None, :] / (t.sigma_tot**2)[:, None, None]
-    fisher = design.n_events * jnp.einsum("n,nij->ij", t.weight, per_event) / safe
+    per_event = jac[:, :, None] * jac[:, None, :] / (t.sigma_tot**2)[..., None, None]
+    frac = w_sum / t.weight.shape[-1]
+    n_events = catalog_size(design, sample, frac)
+    fisher = n_events * jnp.einsum("sn,snij->ij", t.weight, per_event) / safe
     det = fisher[0, 0] * fisher[1, 1] - fisher[0, 1] ** 2
     safe_det = jnp.where(det > 0, det, 1.0)
     var_h0 = jnp.where(det > 0, fisher[1, 1] / safe_det, jnp.inf)
     var_om = jnp.where(det > 0, fisher[0, 0] / safe_det, jnp.inf)
-    frac = w_sum / t.weight.shape[0]
     return Forecast(
         sigma_H0_over_H0=jnp.sqrt(var_h0) / sample.cosmo.H0,
         sigma_Om=jnp.sqrt(var_om),
         detected_fraction=frac,
-        n_sources_needed=design.n_events / jnp.maximum(frac, 1e-300),
+        n_sources_needed=n_events / jnp.maximum(frac, 1e-300),
         mean_sigma_dl_over_dl=jnp.sum(t.weight * t.sigma_inst / dl) / safe,
         mean_sigma_tot_over_dl=jnp.sum(t.weight * t.sigma_tot / dl) / safe,
         fisher=fisher,
+        n_events=jnp.asarray(n_events, dtype=float),
     )
+
+
+def catalog_size(design: Design, sample: PopulationSample, detected_fraction):
+    """N: `design.n_events`, or with `observing_years` the expected bright sirens in that
+    time, R0 x (mergers per yr per unit R0) x T x detected fraction (the smooth GW
+    selection, the duty cycles' expectation and, with a counterpart model, the GRB's
+    detection probability, all inside it) x `counterpart_fraction` (required without a
+    model; with one, a further factor such as the chance of a host redshift)."""
+    if design.observing_years is None:
+        return design.n_events
+    n = design.local_rate * sample.mergers_per_yr_per_local_rate * design.observing_years * detected_fraction
+    return n if design.counterpart_fraction is None else n * design.counterpart_fraction
 
 
 _forecast_jit = jit(_forecast)
@@ -304,7 +404,7 @@ def forecast(
 
 
 GRADIENT_FIELDS = ("sigma_H0_over_H0", "sigma_Om", "detected_fraction", "n_sources_needed",
-                   "mean_sigma_dl_over_dl", "mean_sigma_tot_over_dl")  # fmt: skip
+                   "mean_sigma_dl_over_dl", "mean_sigma_tot_over_dl", "n_events")  # fmt: skip
 """The scalar fields of `Forecast` that `forecast_gradient` differentiates."""
 
 
