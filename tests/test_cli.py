@@ -83,6 +83,12 @@ def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
             assert key in c["paper"]
         assert set(c["mcmc"] or {}) <= {"H0", "Om"} and "gp_z_10pct" in c
     assert set(res["further"]) == {"varied_mean", "sfr", "iota_prior"}
+    # Beyond the paper: the same events with the full budget can only lose precision.
+    ref = res["referee"]
+    assert set(ref["budget"]) == set("ABCD") and ref["sky"]
+    for e in ref["budget"].values():
+        assert e["full budget"]["sigma_H0_over_H0"] >= e["paper budget"]["sigma_H0_over_H0"]
+    assert "## Error budget beyond the paper" in report and "## Sky localisation" in report
 
 
 @pytest.fixture(scope="module")

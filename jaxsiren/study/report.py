@@ -29,9 +29,9 @@ import numpy as np
 
 from jaxsiren._io import atomic_write, process_0_value, unreadable
 from jaxsiren.analysis.inference import write_chains
-from jaxsiren.sirens.catalog import write_catalog
-from jaxsiren.study import assemble, pipeline, plotting
-from jaxsiren.study.config import preset
+from jaxsiren.sirens.catalog_io import write_catalog
+from jaxsiren.study import assemble, pipeline, plotting, referee
+from jaxsiren.study.config import REALISTIC_DUTY_CYCLE, preset
 
 PAPER_CONFIGS = ("A", "B", "C", "D")
 FURTHER = {
@@ -57,6 +57,10 @@ class Settings:
         # Each implied jet prior: as many as a rate case, whose prior the GRB-selected catalog
         # then reuses (`same_joint_rates`).
         self.implied_prior_sources = self.rate_sources
+        self.sky_events = 50 if fast else 500  # per network and duty cycle (`referee`)
+        # Duty-cycled sky areas need per-detector 9x9 Fisher programs (~10 s to compile):
+        # the full run only.
+        self.sky_duty_cycles = (None,) if fast else (None, REALISTIC_DUTY_CYCLE)
         # The report embeds the PNGs; the PDFs (for a paper) cost 2 s of a smoke run.
         self.figure_formats = ("png",) if fast else ("png", "pdf")
         for k, v in overrides.items():
@@ -358,6 +362,14 @@ def _counterparts(r: Run) -> dict:
     return counterparts
 
 
+def _referee(r: Run) -> dict:
+    """Beyond the paper (`referee`): the full error budget, duty cycles and sky areas."""
+    st = r.st
+    return referee.run_stage(
+        r.made["catalogs"], r.cfg_of, r.store, st.sky_events, st.sky_duty_cycles, r.seed, r.report
+    )
+
+
 STAGES = (
     Stage("catalogs", (), _catalogs),
     Stage("scatter", (), _scatter),
@@ -367,6 +379,7 @@ STAGES = (
     Stage("curves", (), _curves),
     Stage("figures", ("catalogs", "lcdm", "gp", "curves"), _figures),
     Stage("counterparts", ("catalogs",), _counterparts),
+    Stage("referee", ("catalogs",), _referee),
 )
 """The paper end to end, in order; each stage's wall time is reported under its name."""
 
@@ -412,6 +425,7 @@ def reproduce(
         made["further"], run.figures, st, seed, wall,
     )  # fmt: skip
     results["counterparts"] = made["counterparts"]
+    results["referee"] = made["referee"]
     results["warnings"] = made["lcdm"]["warnings"]
     results["resumed_units"] = store.loaded
     _write_text(out / "results.json", json.dumps(_clean(results), indent=1))
@@ -585,6 +599,7 @@ def render_report(res: dict) -> str:
                 f"{e['sigma_Om']:.4f} | {e['paper']['sigma_Om']} | {e['mean_rel_error']:.4f} |"
             )
     lines += _render_counterparts(res.get("counterparts"), r)
+    lines += referee.render(res.get("referee"))
     lines += ["", "## Figures", ""]
     lines += [f"![{Path(f).stem}]({f})" for f in res["figures"]]
     lines += ["", "## Catalogs", ""] + [f"- [{f}]({f})" for f in res["catalog_files"]]
