@@ -74,6 +74,7 @@ _PUBLIC = {
         "TabulatedPrior",
         "distance_error",
     ),
+    "jaxsiren.sirens.exact_posterior": ("DistancePrior", "NoiseAveragedError", "exact_distance_error"),
     "jaxsiren.sirens.error_budget": (
         "BudgetErrors",
         "ErrorBudget",
