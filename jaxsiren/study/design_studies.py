@@ -142,7 +142,7 @@ def run_studies(*, fast: bool = False, seed: int = 0) -> dict:
     2048) and coarser grids."""
     n = 512 if fast else 2048
     per_year = per_year_settings(n, seed)
-    out = {"n_sources": n, "seed": seed, "tau": DEFAULT_TAU, "per_year": per_year}
+    out = {"n_sources": n, "seed": seed, "tau": DEFAULT_TAU, "per_year_settings": per_year}
     for tag, py in (("fixed_n", None), ("per_year", per_year)):
         out[tag] = {
             "sigma_v_requirement": sigma_v_requirement(n, seed, n_grid=5 if fast else 9, per_year=py),
@@ -155,7 +155,7 @@ def run_studies(*, fast: bool = False, seed: int = 0) -> dict:
 
 def render_studies(r: dict) -> str:
     """The studies as Markdown, fixed N then per year (figures referenced by file name)."""
-    py = r["per_year"]
+    py = r["per_year_settings"]
     lines = [
         f"# Design studies ({r['n_sources']} sources per sample, seed {r['seed']}, tau = {r['tau']})",
         "",
