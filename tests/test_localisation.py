@@ -138,6 +138,15 @@ def test_bad_input_is_named(events):
         js.sky_area(fims["ET"], ev, WRT, cl=1.0)
     with pytest.raises(ValueError, match="fim must end in"):
         js.sky_area(fims["ET"][:, :8, :8], ev, WRT)
+    bad = np.array(fims["ET"])
+    bad[0, 0, 1] += 1e-3 * np.sqrt(bad[0, 0, 0] * bad[0, 1, 1])
+    with pytest.raises(ValueError, match="symmetric"):
+        js.sky_area(bad, ev, WRT)
+    bad[0, 0, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        js.sky_area(bad, ev, WRT)
+    # Not a Fisher matrix but symmetric: negative definite localises nothing.
+    assert np.all(np.isinf(np.asarray(js.sky_area(-np.asarray(fims["ET"]), ev, WRT))))
 
 
 def test_catalog_sky_area_column(tmp_path):

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from jaxsiren._checks import require_x64
+from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import as_input
 from jaxsiren._compile import jit
 from jaxsiren.gw.fisher import marginal_fisher
@@ -39,7 +39,8 @@ def sky_area(
     Every other parameter of `wrt` is marginalised with the Gaussian priors `prior` of
     `marginal_fisher` (0: known; absent or inf: free). Batched over the events and
     differentiable in `fim` and `params`. Where the (theta, phi) block carries no
-    information (singular, e.g. a source with no signal) the area is +inf, never NaN.
+    information (singular, e.g. a source with no signal, or not positive definite) the
+    area is +inf, never NaN; a concrete `fim` that is not finite and symmetric is refused.
     """
     require_x64("jaxsiren.sky_area")
     wrt = tuple(wrt)
@@ -51,6 +52,15 @@ def sky_area(
     fim = as_input(fim)
     if fim.shape[-2:] != (len(wrt), len(wrt)):
         raise ValueError(f"fim must end in ({len(wrt)}, {len(wrt)}) for wrt {wrt}, got shape {fim.shape}")
+    if is_concrete(fim):
+        a = np.asarray(fim)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("fim must be finite (a Fisher matrix); it holds inf or NaN")
+        scale = np.sqrt(np.abs(np.diagonal(a, axis1=-2, axis2=-1)))
+        outer = np.maximum(scale[..., :, None] * scale[..., None, :], 1e-300)
+        asym = np.abs(a - np.swapaxes(a, -1, -2)) / outer
+        if np.any(asym > 1e-8):
+            raise ValueError("fim must be symmetric (a Fisher matrix); |F - F^T| exceeds 1e-8 of its scale")
     sky = marginal_fisher(fim, wrt, SKY, prior).fim
     return _area(sky, jnp.asarray(params.theta), -2.0 * np.log1p(-cl))
 
@@ -59,8 +69,9 @@ def sky_area(
 def _area(sky, theta, chi2_quantile):
     """pi chi2_quantile |sin theta| / sqrt(det F_sky) [deg^2], +inf where det F_sky <= 0."""
     det = sky[..., 0, 0] * sky[..., 1, 1] - sky[..., 0, 1] ** 2
-    # Relative to the diagonal: a determinant at round-off of the product is no information.
-    ok = det > 1e-12 * jnp.abs(sky[..., 0, 0] * sky[..., 1, 1])
+    # Relative to the diagonal: a determinant at round-off of the product is no information;
+    # one that is not positive definite (negative diagonal) localises nothing either.
+    ok = (det > 1e-12 * jnp.abs(sky[..., 0, 0] * sky[..., 1, 1])) & (sky[..., 0, 0] > 0)
     root = jnp.sqrt(jnp.where(ok, det, 1.0))
     area = jnp.pi * chi2_quantile * jnp.abs(jnp.sin(theta)) / root * SQ_DEG_PER_SR
     return jnp.where(ok, area, jnp.inf)
