@@ -32,17 +32,24 @@ def main():
     par = dict(net.signals[next(iter(net.signals))].wf_model.ParNums)
     n = len(p["Mc"])
     t0 = time.perf_counter()
-    area, inv_err = [], []
+    # Every batch is kept as it finishes (a later failure loses no GWFAST time), and a
+    # rerun of the same events and res resumes after the last one kept.
+    partial = HERE / f"results_sky_gwfast_res{args.res}.partial.json"
+    kept = json.loads(partial.read_text()) if partial.exists() else {}
+    same = kept.get("events") == spec["events"]["mc"][:n]
+    area, inv_err = (kept["omega90_deg2"], kept["inversion_error"]) if same else ([], [])
     # Batches of events bound GWFAST's memory (all 200 at once were killed on a 24 GiB VM).
-    for lo in range(0, n, args.batch):
+    for lo in range(len(area), n, args.batch):
         part = {k: v[lo : lo + args.batch] for k, v in p.items()}
         fim = np.asarray(net.FisherMatr(part, res=args.res))
         fixed, par_fixed = fisherTools.fixParams(fim, par, ["chi1z", "chi2z"])
         cov, err = fisherTools.CovMatr(fixed)
-        area += np.atleast_1d(
-            fisherTools.compute_localization_region(cov, par_fixed, part["theta"], perc_level=90)
-        ).tolist()
-        inv_err += np.atleast_1d(err).tolist()
+        region = fisherTools.compute_localization_region(cov, par_fixed, part["theta"], perc_level=90)
+        # GWFAST returns long doubles: plain floats for JSON.
+        area += [float(x) for x in np.atleast_1d(region)]
+        inv_err += [float(x) for x in np.atleast_1d(err)]
+        state = {"events": spec["events"]["mc"][:n], "omega90_deg2": area, "inversion_error": inv_err}
+        partial.write_text(json.dumps(state))
         print(f"{lo + len(part['Mc'])}/{n} events, {time.perf_counter() - t0:.0f} s", flush=True)
     seconds = time.perf_counter() - t0
     out = {
