@@ -89,6 +89,8 @@ def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
     for e in ref["budget"].values():
         assert e["full budget"]["sigma_H0_over_H0"] >= e["paper budget"]["sigma_H0_over_H0"]
     assert "## Error budget beyond the paper" in report and "## Sky localisation" in report
+    # No NaN in the report's text either (a missing number is written as such).
+    assert not re.search(r"\bnan\b", report, flags=re.IGNORECASE)
 
 
 @pytest.fixture(scope="module")

@@ -153,3 +153,28 @@ def test_prior_validation():
         js.JetPrior(0.0)
     with pytest.raises(ValueError, match="method"):
         priors.distance_error(jnp.eye(2), 1.0, 0.5, js.FaceOnPrior(0.1), method="laplace")
+
+
+def test_what_is_no_fisher_block_is_refused_or_flagged():
+    # Not symmetric or not finite: refused, naming fim. Symmetric but not positive
+    # semi-definite (indefinite, negative): flagged singular with sigma = inf, for both
+    # methods, never a finite error that claims a measurement.
+    prior = js.FaceOnPrior(0.05)
+    for bad, match in (([[1.0, 0.5], [0.1, 1.0]], "symmetric"), ([[np.inf, 0.0], [0.0, 1.0]], "finite")):
+        with pytest.raises(ValueError, match=match):
+            js.distance_error(np.array(bad), 1000.0, 0.5, prior)
+    blocks = np.array([[[1.0, 2.0], [2.0, 1.0]], [[-1.0, 0.0], [0.0, -1.0]], [[1e-4, 0.0], [0.0, 1e3]]])
+    for method in ("posterior", "gaussian"):
+        err = js.distance_error(blocks, 1000.0, 0.5, prior, method)
+        assert np.all(np.isinf(err.sigma[:2])) and np.all(err.singular[:2])
+        assert np.isfinite(err.sigma[2]) and not bool(err.singular[2])
+
+
+def test_no_signal_in_band_is_snr_zero_and_an_infinite_error():
+    # A 5,000 Msun chirp mass merges below 1 Hz: nothing in any detector's band.
+    net = js.network("ET", n_freq=41)
+    ev = js.SourceParams(mc=5000.0, eta=0.25, dl=1000.0, theta=1.0, phi=2.0, psi=0.3, v=0.5, tc=0.0)
+    assert float(js.snr(ev, net)) == 0.0
+    err = js.distance_error(js.fisher_matrix(ev, net), 1000.0, 0.5, js.FaceOnPrior(0.05))
+    assert np.isinf(float(err.sigma)) and bool(err.singular)
+    assert np.isinf(float(js.sky_area(js.fisher_matrix(ev, net, js.PARAMETER_NAMES), ev, js.PARAMETER_NAMES)))

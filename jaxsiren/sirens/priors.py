@@ -19,11 +19,12 @@ d_L-v degeneracy near face-on. Two ways to turn this into an error on d_L:
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.scipy.special import log_ndtr
 from jax.scipy.stats import norm
 from jaxtyping import Array, ArrayLike, Float
 
-from jaxsiren._checks import check_range
+from jaxsiren._checks import check_range, is_concrete
 from jaxsiren._chunks import DEFAULT_CHUNK, as_input, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren._compile import jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
@@ -274,7 +275,9 @@ def distance_error(
     priors, quadrature otherwise).
 
     Never NaN: where Fisher plus prior is singular (v = 1 without a prior, method
-    "gaussian"; a zero block, no detector on), sigma is +inf and `singular` is True. The
+    "gaussian"; a zero block, no detector on; a block that is not positive semi-definite),
+    sigma is +inf and `singular` is True. A concrete `fim` that is not finite and
+    symmetric is refused. The
     batch runs through one compiled program of `chunk_size` events; a new sigma_v reuses
     it. `devices` (default: every device JAX sees) shards the events over devices, as in
     `jaxsiren.snr`.
@@ -285,6 +288,13 @@ def distance_error(
     lo, hi = (float(x) for x in v_range)
     if not -1.0 <= lo < hi <= 1.0:
         raise ValueError(f"v_range must satisfy -1 <= lo < hi <= 1, got {v_range}")
+    if is_concrete(fim):
+        a = np.asarray(fim)
+        if a.shape[-2:] != (2, 2) or not np.all(np.isfinite(a)):
+            raise ValueError(f"fim must be finite (..., 2, 2) Fisher blocks over (d_L, v); shape {a.shape}")
+        off = np.abs(a[..., 0, 1] - a[..., 1, 0])
+        if np.any(off > 1e-8 * np.sqrt(np.abs(a[..., 0, 0] * a[..., 1, 1])) + 1e-300):
+            raise ValueError("fim must be symmetric (Fisher blocks over (d_L, v)); F_dv != F_vd")
     (fim, v), shape = broadcast_flat([fim, v], [2, 0])
     options = (method, quadrature, int(n_nodes))
     mesh = event_mesh(devices)
@@ -296,6 +306,8 @@ def _distance_error_chunk(batch, shared) -> DistanceError:
     fim, v0 = batch
     prior, (lo, hi), (method, quadrature, n_nodes) = shared
     g_dd, g_dv, g_vv = _blocks(fim)
+    # A block that is no Fisher matrix (not positive semi-definite beyond round-off).
+    not_psd = (g_dd < 0.0) | (g_vv < 0.0) | (g_dd * g_vv - g_dv**2 < -1e-10 * jnp.abs(g_dd * g_vv))
     gauss = prior.gaussian_in_v(v0)
     if method == "gaussian":
         if gauss is None:
@@ -303,15 +315,16 @@ def _distance_error_chunk(batch, shared) -> DistanceError:
         m, p = gauss
         p_vv = g_vv + p
         det = g_dd * p_vv - g_dv**2
-        singular = det <= 1e-12 * g_dd * p_vv
+        singular = (det <= 1e-12 * g_dd * p_vv) | not_psd
         safe_det = jnp.where(singular, 1.0, det)
         var = jnp.where(singular, jnp.inf, p_vv / safe_det)
         # Mean shift: Sigma (0, p (m - v0)); its d_L component.
         bias = jnp.where(singular, 0.0, -g_dv / safe_det * p * (m - v0))
         return DistanceError(sigma=jnp.sqrt(var), bias=bias, singular=singular)
-    # No information on d_L (a zero block: no detector observed): sigma is +inf, computed
+    # No information on d_L (a zero block: no detector observed), or a block that is no
+    # Fisher matrix (not positive semi-definite beyond round-off): sigma is +inf, computed
     # through a unit block so that neither value nor gradient meets 1/0.
-    empty = ~(g_dd > 0.0)
+    empty = ~(g_dd > 0.0) | not_psd
     g_dd, g_dv, g_vv = (jnp.where(empty, x, g) for x, g in ((1.0, g_dd), (0.0, g_dv), (1.0, g_vv)))
     kappa = jnp.maximum(g_vv - g_dv**2 / g_dd, 0.0)  # Schur complement; >= 0 up to round-off
     use_quad = gauss is None if quadrature is None else quadrature
