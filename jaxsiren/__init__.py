@@ -74,7 +74,12 @@ _PUBLIC = {
         "TabulatedPrior",
         "distance_error",
     ),
-    "jaxsiren.sirens.exact_posterior": ("DistancePrior", "NoiseAveragedError", "exact_distance_error"),
+    "jaxsiren.sirens.exact_posterior": (
+        "DistancePrior",
+        "NoiseAveragedError",
+        "exact_distance_error",
+        "fisher_validity",
+    ),
     "jaxsiren.sirens.error_budget": (
         "BudgetErrors",
         "ErrorBudget",

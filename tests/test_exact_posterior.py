@@ -15,7 +15,15 @@ import pytest
 import jaxsiren as js
 from jaxsiren.gw.fisher import polarisation_fisher
 from jaxsiren.gw.network import polarisation_snr2, whitened_strain
-from jaxsiren.sirens.exact_posterior import DistancePrior, exact_distance_error
+from jaxsiren.sirens.exact_posterior import (
+    FISHER_TOLERANCE,
+    DistancePrior,
+    amplitude_gram,
+    exact_distance_error,
+)
+
+ALL_PARAMETERS = js.PARAMETER_NAMES
+NUISANCE = ("mc", "eta", "theta", "phi", "psi", "tc", "phic")
 
 D0 = 1500.0
 
@@ -151,3 +159,107 @@ def test_comoving_prior_is_the_volume_density(cosmo):
     # 2,048 nodes: interpolation error ~1e-5.
     got = float(prior.log_prob(d2)) - float(prior.log_prob(d1))
     assert got == pytest.approx(ref2 - ref1, abs=1e-4)
+
+
+def test_fisher_block_carries_the_amplitudes_gram(source):
+    # The paper's (d_L, v) block from jacfwd is J^T diag(P, X) J: amplitude_gram inverts
+    # it to polarisation_snr2's (P, 0, X). The two come from different programs over the
+    # same 3 x 61 nodes; 1e-9 relative allows the (1 - v^2)^-2 = 28x loss of the inversion
+    # at v = 0.9 on top of the sums' rounding.
+    net, ev, plus, cross = source
+    fim = js.fisher_matrix(ev, net, ("dl", "v"))
+    p, c, x = (float(t) for t in amplitude_gram(fim, ev.dl, ev.v))
+    assert p == pytest.approx(plus, rel=1e-9) and x == pytest.approx(cross, rel=1e-9)
+    assert abs(c) < 1e-9 * np.sqrt(plus * cross)
+    # So method "exact" from the block is exact_distance_error from (P, X).
+    dp = DistancePrior.euclidean(4 * D0)
+    a = js.distance_error(fim, ev.dl, ev.v, js.FlatPrior(), "exact", distance_prior=dp)
+    b = exact_distance_error(plus, cross, ev.dl, ev.v, js.FlatPrior(), dp)
+    assert float(a.sigma) == pytest.approx(float(b.sigma), rel=1e-7)
+
+
+def test_correlated_amplitudes_against_brute_force():
+    # A marginal block carries a cross term C between the amplitudes: the posterior with
+    # G = [[P, C], [C, X]] against the dense numpy grid (1% as for the diagonal cases).
+    plus, mixed, cross, v0 = 120.0, -60.0, 90.0, 0.7
+    d_max = 4.0 * D0
+    # The (d_L, v) block of that G: F = J^T G J.
+    j = np.array([[-(1 + v0**2) / D0, 2 * v0], [-2 * v0 / D0, 2.0]])
+    fim = j.T @ np.array([[plus, mixed], [mixed, cross]]) @ j
+    err = js.distance_error(fim, D0, v0, js.FlatPrior(), "exact", distance_prior=DistancePrior.flat(d_max))
+    iota = np.linspace(0.0, np.pi / 2, 1200)
+    d = np.linspace(d_max / 9600, d_max, 9600)
+    ii, dd = np.meshgrid(iota, d, indexing="ij")
+    vv, u = np.cos(ii), D0 / dd
+    ra, rb = (1 + vv**2) * u - (1 + v0**2), 2 * vv * u - 2 * v0
+    ll = -0.5 * (plus * ra**2 + 2 * mixed * ra * rb + cross * rb**2) + np.log(np.maximum(np.sin(ii), 1e-300))
+    p = np.exp(ll - ll.max())
+    p /= p.sum()
+    mean = (p * dd).sum()
+    assert float(err.sigma) == pytest.approx(np.sqrt((p * (dd - mean) ** 2).sum()), rel=0.01)
+    assert float(err.bias) == pytest.approx(mean - D0, abs=0.01 * np.sqrt((p * (dd - mean) ** 2).sum()))
+
+
+def test_marginalising_nuisances_widens_the_exact_error(source):
+    # A Schur complement only removes information: with the sky and phases free the exact
+    # error can only grow, and with every width 0 it is the paper block's.
+    net, ev, _, _ = source
+    full = js.fisher_matrix(ev, net, ALL_PARAMETERS)
+    known = js.marginal_fisher(full, ALL_PARAMETERS, ("dl", "v"), {p: 0.0 for p in NUISANCE}).fim
+    free = js.marginal_fisher(full, ALL_PARAMETERS, ("dl", "v"), {"mc": 0.0, "eta": 0.0, "tc": 0.0}).fim
+    dp = DistancePrior.euclidean(4 * D0)
+    s_known, s_free = (
+        float(js.distance_error(f, ev.dl, ev.v, js.FlatPrior(), "exact", distance_prior=dp).sigma)
+        for f in (known, free)
+    )
+    paper = float(
+        js.distance_error(
+            js.fisher_matrix(ev, net, ("dl", "v")), ev.dl, ev.v, None, "exact", distance_prior=dp
+        ).sigma
+    )
+    assert s_known == pytest.approx(paper, rel=1e-9) and s_free > s_known
+    with pytest.raises(ValueError, match=r"\|v\|"):
+        js.distance_error(known, ev.dl, 1.0, js.FlatPrior(), "exact")
+
+
+def test_fisher_validity_marks_where_the_gaussian_fails(source):
+    # rho ~ 15 near face-on with a flat v prior (the banana): the Fisher-based posterior
+    # error is 0.4x the exact one (617 against 248 Mpc, the brute-force case above), far
+    # beyond FISHER_TOLERANCE; the same source 10x louder (rho ~ 150) at v = 0.3 is inside it.
+    net, ev, _, _ = source
+    dp = DistancePrior.flat(4 * D0)
+    face_on = np.asarray(js.fisher_matrix(eqx.tree_at(lambda e: e.v, ev, 0.95), net, ("dl", "v")))
+    loud = 100.0 * np.asarray(js.fisher_matrix(eqx.tree_at(lambda e: e.v, ev, 0.3), net, ("dl", "v")))
+    ratio, exact = js.fisher_validity(
+        np.stack([face_on, loud]), D0, np.array([0.95, 0.3]), js.FlatPrior(), dp
+    )
+    assert abs(float(ratio[0]) - 1) > 2 * FISHER_TOLERANCE
+    assert abs(float(ratio[1]) - 1) < FISHER_TOLERANCE / 2 and np.all(np.isfinite(exact))
+    # No information: both errors infinite, ratio 1 (nothing claimed either way).
+    r0, e0 = js.fisher_validity(np.zeros((2, 2)), D0, 0.5, js.FlatPrior(), dp)
+    assert float(r0) == 1.0 and np.isinf(float(e0))
+
+
+def test_gradient_through_the_fisher_block(source):
+    # d sigma / d(F_dd, F_dv, F_vv, v) of method "exact" by autodiff against central
+    # differences. At v = 0.9 the block is nearly singular (det / (F_dd F_vv) = 2.7e-3), so
+    # sigma is steep in its entries: central differences' truncation error, measured, is
+    # 2.4e-6 relative at a 1e-5 step and 2.4e-8 at 1e-6 (falling as h^2). Step 1e-6:
+    # truncation <= 1e-7, round-off ~1e-13 / 1e-6 = 1e-7; tolerance 1e-6. Off diagonal,
+    # F_dv and F_vd move together, as a symmetric block does.
+    net, ev, _, _ = source
+    fim = np.asarray(js.fisher_matrix(ev, net, ("dl", "v")))
+
+    def sd(x):
+        f = jnp.array([[x[0], x[1]], [x[1], x[2]]])
+        return js.distance_error(f, D0, x[3], js.FaceOnPrior(0.2), "exact").sigma
+
+    x0 = np.array([fim[0, 0], fim[0, 1], fim[1, 1], 0.9])
+    grad = np.asarray(jax.grad(sd)(jnp.asarray(x0)))
+    for i in range(4):
+        h = 1e-6 * abs(x0[i])
+        up, dn = x0.copy(), x0.copy()
+        up[i] += h
+        dn[i] -= h
+        fd = (float(sd(jnp.asarray(up))) - float(sd(jnp.asarray(dn)))) / (2 * h)
+        assert grad[i] == pytest.approx(fd, rel=1e-6), i

@@ -25,6 +25,7 @@ from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
 from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative, sigma_dl_0, total_error
+from jaxsiren.sirens.exact_posterior import DistancePrior
 from jaxsiren.sirens.population import (
     DRAW_BLOCK,
     SOURCE_CHUNK,
@@ -226,7 +227,9 @@ def simulate_catalog(
 ) -> Catalog:
     """Draw sources until exactly `n_events` pass `snr_threshold`; errors and mock data for each.
 
-    `prior` is the counterpart's prior used in the analysis; `inclination` the
+    `prior` is the counterpart's prior used in the analysis, and `method` how the d_L
+    error follows (`distance_error`; "exact" with a d_L prior uniform in comoving volume
+    of `cosmo`); `inclination` the
     distribution the true v is drawn from (default: `prior`). The catalog depends on the
     key only: any `batch_size` (a multiple of 256; default `MAX_BATCH`, or
     `MAX_BATCH_COUNTERPART` with a counterpart) gives it bit for bit. Batches grow from a
@@ -312,7 +315,11 @@ def simulate_catalog(
     if sky_areas:
         sky_prior = {k: w for k, w in (nuisance_prior or {}).items() if k not in SKY}
         omega90 = np.asarray(sky_area(full, params, ALL_PARAMETERS, sky_prior, SKY_CL))
-    err = distance_error(fim, params.dl, params.v, prior, method, devices=devices)
+    # Method "exact": the d_L prior of the exact posterior is uniform in comoving volume and
+    # source-frame time of the catalog's cosmology (our assumption: the analyst's prior,
+    # not the population's own redshift distribution).
+    dprior = DistancePrior.comoving(cosmo) if method == "exact" else None
+    err = distance_error(fim, params.dl, params.v, prior, method, distance_prior=dprior, devices=devices)
     budget = ErrorBudget() if error_budget is None else error_budget
     sigma_0, s_lens, s_pv, s_z, s_tot, d_obs = _observe(
         key_obs, index, src.z, params.dl, np.asarray(err.sigma), rho, cosmo, budget

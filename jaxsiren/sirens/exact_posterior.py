@@ -25,7 +25,13 @@ and the shift of its mean); ``noise=True`` averages over noise realisations by 2
 Gauss-Hermite quadrature: the expected posterior width, and the bias and RMS of the
 posterior mean about the truth.
 
-The nuisance parameters are held at their true values (the paper's assumption).
+`exact_distance_error` holds the nuisance parameters at their true values (the paper's
+assumption). ``distance_error(fim, dl, v, prior, method="exact")`` starts from a (d_L, v)
+Fisher block instead (`exact_error_from_fisher`): the block is carried exactly to the
+amplitudes' Fisher matrix G (`amplitude_gram`; the likelihood above with
+$P (a-\hat a)^2 + 2C (a-\hat a)(b-\hat b) + X (b-\hat b)^2$), so a `marginal_fisher`
+block brings its nuisance parameters in as their Gaussian Schur complement around the
+amplitudes.
 """
 
 import equinox as eqx
@@ -105,12 +111,18 @@ class NoiseAveragedError(eqx.Module):
     """Mean of (posterior mean - true d_L)."""
 
 
-def _moments(plus, cross, dl0, v0, a_hat, b_hat, prior: Prior, dprior: DistancePrior, lo, hi, n_iota, n_u):
-    """(mean, sd) of d_L [Mpc] of one event's posterior for measured amplitudes (a_hat, b_hat)."""
-    # The Fisher width in v (the Schur complement in (u, v); invariant under d -> u).
-    f_uu = plus * (1.0 + v0**2) ** 2 + 4.0 * cross * v0**2
-    f_uv = 2.0 * v0 * (plus * (1.0 + v0**2) + 2.0 * cross)
-    f_vv = 4.0 * plus * v0**2 + 4.0 * cross
+def _moments(gram, dl0, v0, y_hat, prior: Prior, dprior: DistancePrior, lo, hi, n_iota, n_u):
+    """(mean, sd) of d_L [Mpc] of one event's posterior for measured amplitudes y_hat =
+    (a_hat, b_hat); `gram` = (P, C, X), the amplitudes' Fisher matrix [[P, C], [C, X]]."""
+    plus, mixed, cross = gram
+
+    def quad(c1, c2, d1, d2):  # c^T G d
+        return plus * c1 * d1 + mixed * (c1 * d2 + c2 * d1) + cross * c2 * d2
+
+    # The Fisher width in v (the Schur complement in (u, v) at u = 1; invariant under
+    # d -> u): the amplitudes' derivatives are (1 + v^2, 2v) in u and (2v, 2) in v.
+    ju, jv = (1.0 + v0**2, 2.0 * v0), (2.0 * v0, 2.0)
+    f_uu, f_uv, f_vv = quad(*ju, *ju), quad(*ju, *jv), quad(*jv, *jv)
     kappa = jnp.maximum(f_vv - f_uv**2 / jnp.maximum(f_uu, 1e-300), 1e-300)
     width = V_WINDOW / jnp.sqrt(kappa)
     p_lo, p_hi = prior.support_v(v0)
@@ -124,16 +136,18 @@ def _moments(plus, cross, dl0, v0, a_hat, b_hat, prior: Prior, dprior: DistanceP
     iota, w_iota = gauss_legendre(jnp.arccos(w_hi), jnp.arccos(w_lo), n_iota)
     v = jnp.cos(iota)
     log_prior_v = jnp.log(w_iota) + prior.log_density_iota(iota, v0)
-    # For each v: the likelihood is Gaussian in u with precision k and peak m.
-    k = plus * (1.0 + v**2) ** 2 + 4.0 * cross * v**2
-    m = (plus * (1.0 + v**2) * a_hat + 2.0 * cross * v * b_hat) / k
+    # For each v the amplitudes are u c, c = (1 + v^2, 2v): the likelihood is Gaussian in u
+    # with precision k = c^T G c and peak m = c^T G y_hat / k.
+    c = (1.0 + v**2, 2.0 * v)
+    k = quad(*c, *c)
+    m = quad(*c, *y_hat) / k
     u_min = dl0 / dprior.dl_max
     u_lo = jnp.maximum(m - U_WINDOW / jnp.sqrt(k), u_min)
     u_hi = jnp.maximum(m + U_WINDOW / jnp.sqrt(k), 2.0 * u_min)
     u, w_u = gauss_legendre(jax.lax.stop_gradient(u_lo), jax.lax.stop_gradient(u_hi), n_u)  # (n_iota, n_u)
     d = dl0 / u
-    vv = v[:, None]
-    log_l = -0.5 * (plus * ((1.0 + vv**2) * u - a_hat) ** 2 + cross * (2.0 * vv * u - b_hat) ** 2)
+    ra, rb = c[0][:, None] * u - y_hat[0], c[1][:, None] * u - y_hat[1]
+    log_l = -0.5 * quad(ra, rb, ra, rb)
     log_w = log_prior_v[:, None] + jnp.log(w_u) + log_l + dprior.log_prob(d) + jnp.log(dl0 / u**2)
     p = jnp.exp(log_w - logsumexp(log_w))
     mean = jnp.sum(p * d)
@@ -142,30 +156,110 @@ def _moments(plus, cross, dl0, v0, a_hat, b_hat, prior: Prior, dprior: DistanceP
 
 
 def _exact_chunk(batch, shared):
-    plus, cross, dl0, v0 = batch
+    plus, mixed, cross, dl0, v0 = batch
     prior, dprior, (lo, hi), (n_iota, n_u, n_noise) = shared
-    good = (plus > 0.0) & (cross > 0.0)
-    plus, cross = jnp.where(good, plus, 1.0), jnp.where(good, cross, 1.0)  # no signal: flagged below
+    det = plus * cross - mixed**2
+    # No signal (a zero Gram matrix), or a matrix that is no Fisher matrix (not positive
+    # definite beyond round-off): flagged, and computed through a unit matrix so that no
+    # value or gradient meets 1/0.
+    good = (plus > 0.0) & (cross > 0.0) & (det > 1e-12 * plus * cross)
+    plus, cross = jnp.where(good, plus, 1.0), jnp.where(good, cross, 1.0)
+    mixed, det = jnp.where(good, mixed, 0.0), jnp.where(good, det, 1.0)
 
-    def one(p, x, d, v):
-        a0, b0 = 1.0 + v**2, 2.0 * v
+    def one(p, c, x, dt, d, v):
+        y0 = (1.0 + v**2, 2.0 * v)
+        gram = (p, c, x)
         if n_noise == 0:
-            return _moments(p, x, d, v, a0, b0, prior, dprior, lo, hi, n_iota, n_u)
+            return _moments(gram, d, v, y0, prior, dprior, lo, hi, n_iota, n_u)
         t, w = np.polynomial.hermite_e.hermegauss(n_noise)
         w = w / w.sum()
         ta, tb = np.meshgrid(t, t, indexing="ij")
         ww = jnp.asarray(np.outer(w, w).ravel())
+        # Noise deviates of covariance G^-1 = L L^T: L = [[sqrt(X/det), 0], [-C/sqrt(X det), 1/sqrt(X)]].
+        l11, l21, l22 = jnp.sqrt(x / dt), -c / jnp.sqrt(x * dt), 1.0 / jnp.sqrt(x)
 
         def realisation(na, nb):
-            a_hat, b_hat = a0 + na / jnp.sqrt(p), b0 + nb / jnp.sqrt(x)
-            return _moments(p, x, d, v, a_hat, b_hat, prior, dprior, lo, hi, n_iota, n_u)
+            y_hat = (y0[0] + l11 * na, y0[1] + l21 * na + l22 * nb)
+            return _moments(gram, d, v, y_hat, prior, dprior, lo, hi, n_iota, n_u)
 
         mean, sd = jax.vmap(realisation)(jnp.asarray(ta.ravel()), jnp.asarray(tb.ravel()))
         err = mean - d
         return jnp.sum(ww * sd), jnp.sqrt(jnp.sum(ww * err**2)), jnp.sum(ww * err)
 
-    out = jax.vmap(one)(plus, cross, dl0, v0)
+    out = jax.vmap(one)(plus, mixed, cross, det, dl0, v0)
     return tuple(jnp.where(good, x, jnp.inf if i < 2 else 0.0) for i, x in enumerate(out)) + (~good,)
+
+
+FISHER_TOLERANCE = 0.1
+"""Our assumption: a Fisher (d_L) error within 10% of the exact one is trusted. The paper's
+GRB priors stay within 5-8% of the exact posterior down to rho = 12 (a brute-force grid);
+beyond 10% the Gaussian, not the signal, sets the error."""
+UNINFORMATIVE = 1.0
+"""Our assumption: an event whose exact sigma_dL/d_L reaches 1 does not measure its
+distance; it is left out of sigma(H0), and counted."""
+
+
+def fisher_validity(
+    fim, dl, v, prior: Prior | None = None, distance_prior=None, method="posterior", **options
+):
+    """(sigma_Fisher / sigma_exact, sigma_exact) of each event: how far the error of
+    `distance_error(fim, dl, v, prior, method)` is from the exact posterior's of the same
+    block (1: the Gaussian holds; beyond `FISHER_TOLERANCE` it fails). Where both are
+    infinite (no information) the ratio is 1; where only the Fisher one is, inf; where
+    only the exact one is, 0."""
+    from jaxsiren.sirens.priors import distance_error  # the Fisher side; this module builds on priors
+
+    gauss = distance_error(fim, dl, v, prior, method, distance_prior=distance_prior).sigma
+    exact = exact_error_from_fisher(fim, dl, v, prior, distance_prior, **options).sigma
+    both_inf = jnp.isinf(gauss) & jnp.isinf(exact)
+    ratio = jnp.where(jnp.isinf(exact), 0.0, gauss / jnp.where(jnp.isinf(exact), 1.0, exact))
+    return jnp.where(both_inf, 1.0, ratio), exact
+
+
+def amplitude_gram(fim, dl, v):
+    """(P, C, X): the amplitudes' Fisher matrix [[P, C], [C, X]] of a (d_L, v) Fisher
+    block `fim` at the true `dl` [Mpc] and `v`: $F = J^T G J$ with J the Jacobian of
+    $(a, b) = ((1+v^2) d_0/d_L, 2v d_0/d_L)$, inverted exactly. For the paper's block
+    (every other parameter known) C = 0 and (P, X) are `polarisation_snr2`'s; for a
+    `marginal_fisher` block, G is the Gaussian Schur complement of the nuisance
+    parameters carried to the amplitudes. det J = -2(1 - v^2)/d_L: the inversion loses
+    ~(1 - v^2)^-2 in relative precision, 1e-8 at v = 0.9999.
+    """
+    fim = jnp.asarray(fim)
+    dl, v = jnp.asarray(dl), jnp.asarray(v)
+    det_j = -2.0 * (1.0 - v**2) / dl
+    # J^-1 = [[2, -2v], [2v/dl, -(1 + v^2)/dl]] / det J; G = J^-T F J^-1.
+    safe = jnp.where(jnp.abs(det_j) > 0.0, det_j, 1.0)
+    inv = (
+        jnp.stack(
+            [
+                jnp.stack([2.0 * jnp.ones_like(v), -2.0 * v], -1),
+                jnp.stack([2.0 * v / dl, -(1.0 + v**2) / dl], -1),
+            ],
+            -2,
+        )
+        / safe[..., None, None]
+    )
+    gram = jnp.swapaxes(inv, -1, -2) @ fim @ inv
+    return gram[..., 0, 0], 0.5 * (gram[..., 0, 1] + gram[..., 1, 0]), gram[..., 1, 1]
+
+
+def exact_error_from_fisher(
+    fim: Float[ArrayLike, "*n 2 2"],
+    dl: Float[ArrayLike, "*n"],
+    v: Float[ArrayLike, "*n"],
+    prior: Prior | None = None,
+    distance_prior: DistancePrior | None = None,
+    **options,
+) -> DistanceError | NoiseAveragedError:
+    """`exact_distance_error` of events given their (d_L, v) Fisher block instead of the
+    polarisation SNRs (`amplitude_gram`): what ``distance_error(..., method="exact")``
+    runs. `fim` may be a `marginal_fisher` block. |v| = 1 (no inverse Jacobian) is refused."""
+    check_range(
+        "|v| (method 'exact': its Jacobian is singular at 1)", jnp.abs(jnp.asarray(v)), 0.0, 1.0, hi_open=True
+    )
+    gram = amplitude_gram(fim, dl, v)
+    return _exact(gram, dl, v, prior, distance_prior, **options)
 
 
 def exact_distance_error(
@@ -194,18 +288,28 @@ def exact_distance_error(
     A source with no signal (plus or cross 0) gets sigma = inf, flagged singular. Batched,
     chunked and sharded like `distance_error`; differentiable in every input.
     """
+    for name, x in (("plus", plus), ("cross", cross)):
+        check_range(f"{name} (SNR^2)", x, 0.0, np.inf, hi_open=True)
+    plus = jnp.asarray(plus)
+    return _exact((plus, jnp.zeros_like(plus), cross), dl, v, prior, distance_prior, noise=noise,
+                  v_range=v_range, n_iota=n_iota, n_u=n_u, n_noise=n_noise, chunk_size=chunk_size,
+                  devices=devices)  # fmt: skip
+
+
+def _exact(
+    gram, dl, v, prior, distance_prior, *, noise=False, v_range=V_RANGE, n_iota=N_IOTA, n_u=N_U,
+    n_noise=N_NOISE, chunk_size=DEFAULT_CHUNK, devices=None,
+):  # fmt: skip
     prior = FlatPrior() if prior is None else prior
     dprior = DistancePrior.flat() if distance_prior is None else distance_prior
     lo, hi = (float(x) for x in v_range)
     if not -1.0 <= lo < hi <= 1.0:
         raise ValueError(f"v_range must satisfy -1 <= lo < hi <= 1, got {v_range}")
-    for name, x in (("plus", plus), ("cross", cross)):
-        check_range(f"{name} (SNR^2)", x, 0.0, np.inf, hi_open=True)
     check_range("dl [Mpc]", dl, 0.0, np.inf, lo_open=True, hi_open=True)
     check_range("v", v, lo, hi)
     if min(n_iota, n_u) < 8 or (noise and n_noise < 2):
         raise ValueError(f"n_iota and n_u must be >= 8 and n_noise >= 2, got {n_iota}, {n_u}, {n_noise}")
-    flat, shape = broadcast_flat([plus, cross, dl, v], [0, 0, 0, 0])
+    flat, shape = broadcast_flat([*gram, dl, v], [0, 0, 0, 0, 0])
     shared = (prior, dprior, (lo, hi), (int(n_iota), int(n_u), int(n_noise) if noise else 0))
     mesh = event_mesh(devices)
     out = map_chunks(_exact_chunk, tuple(flat), shared, int(chunk_size), mesh)
@@ -216,4 +320,13 @@ def exact_distance_error(
     return DistanceError(sigma=sd, bias=jnp.where(singular, 0.0, mean - jnp.asarray(dl)), singular=singular)
 
 
-__all__ = ["DistancePrior", "NoiseAveragedError", "exact_distance_error"]
+__all__ = [
+    "FISHER_TOLERANCE",
+    "UNINFORMATIVE",
+    "DistancePrior",
+    "NoiseAveragedError",
+    "amplitude_gram",
+    "exact_distance_error",
+    "exact_error_from_fisher",
+    "fisher_validity",
+]

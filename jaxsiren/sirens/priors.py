@@ -250,7 +250,7 @@ def _v_moments_quadrature(kappa, v0, prior, lo, hi, n_nodes):
     return mean, var
 
 
-METHODS = ("posterior", "gaussian")
+METHODS = ("posterior", "gaussian", "exact")
 
 
 def distance_error(
@@ -263,6 +263,7 @@ def distance_error(
     v_range: tuple[float, float] = V_RANGE,
     quadrature: bool | None = None,
     n_nodes: int = N_POSTERIOR_NODES,
+    distance_prior=None,
     chunk_size: int = DEFAULT_CHUNK,
     devices=None,
 ) -> DistanceError:
@@ -270,9 +271,13 @@ def distance_error(
 
     `dl` [Mpc] and `v` are the events' true values; `prior` is one of `FaceOnPrior`,
     `MeasuredVPrior`, `JetPrior`, `FlatPrior` (None means flat). `method` is
-    "posterior" (default; see the module docstring) or "gaussian". For "posterior",
-    `quadrature` forces the fixed-node quadrature (default: closed form for Gaussian
-    priors, quadrature otherwise).
+    "posterior" (default; see the module docstring), "gaussian" or "exact". For
+    "posterior", `quadrature` forces the fixed-node quadrature (default: closed form for
+    Gaussian priors, quadrature otherwise). "exact": the exact (d_L, v) posterior the
+    block implies (`jaxsiren.sirens.exact_posterior`: the likelihood is Gaussian in the
+    two polarisation amplitudes, not in (d_L, v)) with the d_L prior `distance_prior` (a
+    `DistancePrior`; default flat): its standard deviation and mean shift. It refuses
+    |v| = 1, where the block no longer determines the amplitudes' Fisher matrix.
 
     Never NaN: where Fisher plus prior is singular (v = 1 without a prior, method
     "gaussian"; a zero block, no detector on; a block that is not positive semi-definite),
@@ -295,6 +300,13 @@ def distance_error(
         off = np.abs(a[..., 0, 1] - a[..., 1, 0])
         if np.any(off > 1e-8 * np.sqrt(np.abs(a[..., 0, 0] * a[..., 1, 1])) + 1e-300):
             raise ValueError("fim must be symmetric (Fisher blocks over (d_L, v)); F_dv != F_vd")
+    if method == "exact":
+        # Imported here: the exact posterior builds on this module's priors.
+        from jaxsiren.sirens.exact_posterior import exact_error_from_fisher
+
+        return exact_error_from_fisher(
+            fim, dl, v, prior, distance_prior, v_range=v_range, chunk_size=chunk_size, devices=devices
+        )
     (fim, v), shape = broadcast_flat([fim, v], [2, 0])
     options = (method, quadrature, int(n_nodes))
     mesh = event_mesh(devices)

@@ -30,7 +30,7 @@ SKY_KNOWN = {"theta": 0.0, "phi": 0.0}
 """The default nuisance priors of fisher = "marginalised": the sky known from the
 counterpart, psi, phi_c, t_c, M_c and eta free."""
 SFRS = ("fiducial", "kistler", "hopkins")
-METHODS = ("posterior", "gaussian")
+METHODS = ("posterior", "gaussian", "exact")
 # Paper Sec. 2.4: 8 for ET alone, 12 for ET+CE; ET-like networks 8, with CE (or 2G) 12.
 DEFAULT_THRESHOLDS = {n: (12.0 if "CE" in n or n == "HLVKI+" else 8.0) for n in NETWORKS}
 
@@ -155,7 +155,8 @@ class Configuration:
     snr_threshold: float | None = None
     """Network SNR threshold (default: 12 for ET+CE, 8 for ET)."""
     method: str = "posterior"
-    """d_L error: "posterior" (truncated posterior, the paper's) or "gaussian"."""
+    """d_L error: "posterior" (truncated posterior, the paper's), "gaussian", or "exact" (the
+    exact (d_L, v) posterior, a comoving-volume d_L prior; `jaxsiren.sirens.exact_posterior`)."""
     H0: float = 67.8
     """Fiducial Hubble constant [km/s/Mpc]."""
     Om: float = 0.308
