@@ -85,10 +85,11 @@ def test_reproduce_fast_and_resume_after_a_kill(tmp_path):
     assert set(res["further"]) == {"varied_mean", "sfr", "iota_prior"}
     # Beyond the paper: the same events with the full budget can only lose precision.
     ref = res["referee"]
-    assert set(ref["budget"]) == set("ABCD") and ref["sky"]
+    # The smoke run leaves the realistic twins and sky areas to the full run (test_referee.py).
+    assert set(ref["budget"]) == set("ABCD") and not ref["sky"]
     for e in ref["budget"].values():
         assert e["full budget"]["sigma_H0_over_H0"] >= e["paper budget"]["sigma_H0_over_H0"]
-    assert "## Error budget beyond the paper" in report and "## Sky localisation" in report
+    assert "## Error budget beyond the paper" in report and "full run (not `--fast`)" in report
     # No NaN in the report's text either (a missing number is written as such).
     assert not re.search(r"\bnan\b", report, flags=re.IGNORECASE)
 

@@ -34,6 +34,7 @@ from jaxsiren.gw.network import network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.catalog import Catalog, simulate_catalog
 from jaxsiren.sirens.error_budget import lensing_error
+from jaxsiren.sirens.exact_posterior import FISHER_TOLERANCE, UNINFORMATIVE, DistancePrior, fisher_validity
 from jaxsiren.sirens.population import redshift_table
 from jaxsiren.sirens.priors import FaceOnPrior, FlatPrior, distance_error
 from jaxsiren.sirens.stream import DEFAULT_PART_SIZE, StreamedCatalog, stream_catalog
@@ -325,6 +326,31 @@ counterpart, and all seven marginalised."""
 Z_BINS = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0)
 
 
+def exact_check(cat: Catalog, cfg: Configuration, fim=None, sigma_fisher=None) -> dict:
+    """The catalog's d_L errors against the exact posterior of the same (d_L, v) blocks
+    (`fim`, default the catalog's own; `sigma_fisher` their errors by `cfg.method`): the
+    ratio's quantiles, the events beyond `FISHER_TOLERANCE`, and sigma(H0)/H0 rerun with
+    the exact errors (the rest of the budget unchanged), the events at sigma_dL/d_L >=
+    `UNINFORMATIVE` left out and counted. The d_L prior: comoving volume of `cfg`."""
+    cosmo = cosmology_of(cfg)
+    analysis = priors_of(cfg)[0]
+    fim = cat.fisher if fim is None else fim
+    dprior = DistancePrior.comoving(cosmo)
+    ratio, exact = (np.asarray(x) for x in fisher_validity(fim, cat.dl, cat.v, analysis, dprior, cfg.method))
+    rel = exact / cat.dl
+    use = rel < UNINFORMATIVE
+    sigma = np.sqrt(exact**2 + cat.sigma_lens**2 + cat.sigma_pv**2 + cat.sigma_redshift**2)[use]
+    s = np.asarray(fisher_sigmas(cosmo, cat.z[use], sigma)) if use.sum() >= 2 else np.full(2, np.inf)
+    return {
+        "ratio_quantiles": {f"{q:g}": float(np.quantile(ratio, q)) for q in (0.05, 0.5, 0.95)},
+        "n_beyond_tolerance": int(np.sum(np.abs(ratio - 1.0) > FISHER_TOLERANCE)),
+        "n_events": int(ratio.size),
+        "mean_sigma_dl_over_dl_exact": float(np.mean(np.minimum(rel, UNINFORMATIVE))),
+        "sigma_H0_over_H0_exact": float(s[0] / cfg.H0),
+        "n_uninformative": int(np.sum(~use)),
+    }
+
+
 def marginalised_comparison(cat: Catalog, cfg: Configuration) -> dict:
     """sigma_dL/d_L per redshift bin and sigma(H0)/H0 of one catalog's events, for each of
     `MARGINALISATIONS` (the same events and prior; only the Fisher changes)."""
@@ -353,6 +379,7 @@ def marginalised_comparison(cat: Catalog, cfg: Configuration) -> dict:
                 for b in range(len(Z_BINS) - 1)
             ],
             "ill_conditioned": flagged,
+            "exact": exact_check(cat, cfg, fim),
         }
     return out
 

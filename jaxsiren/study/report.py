@@ -57,10 +57,12 @@ class Settings:
         # Each implied jet prior: as many as a rate case, whose prior the GRB-selected catalog
         # then reuses (`same_joint_rates`).
         self.implied_prior_sources = self.rate_sources
-        self.sky_events = 50 if fast else 500  # per network and duty cycle (`referee`)
-        # Duty-cycled sky areas need per-detector 9x9 Fisher programs (~10 s to compile):
-        # the full run only.
-        self.sky_duty_cycles = (None,) if fast else (None, REALISTIC_DUTY_CYCLE)
+        # `referee`: the full budget on A-D's own events costs nothing; its new catalogs
+        # (duty-cycled A-D twins, sky areas) compile per-detector and 9x9 Fisher programs,
+        # ~25 s of a cold smoke run, so only the full run makes them.
+        self.realistic_twins = not fast
+        self.sky_events = 0 if fast else 500  # per network and duty cycle; 0: none
+        self.sky_duty_cycles = (None, REALISTIC_DUTY_CYCLE)
         # The report embeds the PNGs; the PDFs (for a paper) cost 2 s of a smoke run.
         self.figure_formats = ("png",) if fast else ("png", "pdf")
         for k, v in overrides.items():
@@ -366,7 +368,14 @@ def _referee(r: Run) -> dict:
     """Beyond the paper (`referee`): the full error budget, duty cycles and sky areas."""
     st = r.st
     return referee.run_stage(
-        r.made["catalogs"], r.cfg_of, r.store, st.sky_events, st.sky_duty_cycles, r.seed, r.report
+        r.made["catalogs"],
+        r.cfg_of,
+        r.store,
+        r.report,
+        seed=r.seed,
+        realistic=st.realistic_twins,
+        n_sky=st.sky_events,
+        duty_cycles=st.sky_duty_cycles,
     )
 
 
@@ -532,6 +541,11 @@ def _fmt(x, digits=4):
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}g}"
 
 
+def _pct(x, digits=3):
+    """A fraction as a percentage; "-" where it is missing or infinite (no measurement)."""
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}%}"
+
+
 def _rel(ours, paper):
     if ours is None or paper is None or not math.isfinite(ours) or paper == 0:
         return "-"
@@ -615,14 +629,22 @@ def _render_counterparts(c: dict | None, r: dict) -> list[str]:
     lines = ["", "## Nuisance parameters marginalised (same events, same prior)", "",
              "sigma(H0)/H0 with H0 and Om free. paper: every parameter but (d_L, v) known; "
              "sky known: psi, phi_c, t_c, M_c, eta marginalised; sky free: all seven.", "",
+             "Exact: the same blocks through the exact (d_L, v) posterior (`distance_error(..., "
+             "method=\"exact\")`, a comoving-volume d_L prior), events at sigma_dL/d_L >= "
+             f"{pipeline.UNINFORMATIVE:g} left out of sigma(H0) and counted.", "",
              "| config | Fisher | sigma(H0)/H0 | sigma(Om) | mean sigma_dL/dL | median sigma_dL/dL by z bin "
-             f"{list(zip(pipeline.Z_BINS[:-1], pipeline.Z_BINS[1:], strict=True))} | ill-conditioned |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+             f"{list(zip(pipeline.Z_BINS[:-1], pipeline.Z_BINS[1:], strict=True))} | ill-conditioned "
+             "| exact: sigma(H0)/H0 | exact: mean sigma_dL/dL | exact: left out |",
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for k, rows in c["marginalised"].items():
         for label, e in rows.items():
             by_z = ", ".join(_fmt(x, 3) for x in e["sigma_dl_over_dl_by_z"])
-            lines.append(f"| {k} | {label} | {e['sigma_H0_over_H0']:.3%} | {e['sigma_Om']:.4f} | "
-                         f"{e['mean_sigma_dl_over_dl']:.4f} | {by_z} | {e['ill_conditioned']} |")  # fmt: skip
+            x = e.get("exact")
+            exact = (f"{_pct(x['sigma_H0_over_H0_exact'])} | {x['mean_sigma_dl_over_dl_exact']:.4f} | "
+                     f"{x['n_uninformative']}") if x else "- | - | -"  # fmt: skip
+            lines.append(f"| {k} | {label} | {_pct(e['sigma_H0_over_H0'])} | {e['sigma_Om']:.4f} | "
+                         f"{e['mean_sigma_dl_over_dl']:.4f} | {by_z} | {e['ill_conditioned']} | "
+                         f"{exact} |")  # fmt: skip
     lines += ["", "## Joint GW + short-GRB rates (structured jets, gamma-ray instruments)", "",
               "Local BNS rate R0 as given (Gpc^-3 yr^-1); years for sigma(H0)/H0 = 1% (0.5%) from the "
               "joint events alone, analysed with the inclination prior the jet implies.", "",
