@@ -73,12 +73,29 @@ def test_marginal_sigma_dl_against_finite_differences(loud):
     assert np.isfinite(float(err.sigma))
 
 
-def test_degenerate_nuisances_are_flagged_not_nan():
-    # phi_c and psi enter a face-on signal only through one combination: singular block.
+def test_only_degeneracies_that_reach_the_kept_parameters_are_flagged():
+    # phi_c and psi enter a face-on signal only through one combination: a singular
+    # nuisance block (condition beyond 1e12) that d_L does not see is not flagged, and the
+    # result is the kept block itself, finite.
     f = np.diag([1.0, 1.0, 4.0, 9.0])
     f[0, 1] = f[1, 0] = 1.0  # (a, b) perfectly degenerate
     m = js.marginal_fisher(jnp.asarray(f), ("a", "b", "dl", "v"), keep=("dl", "v"))
-    assert bool(m.ill_conditioned) and np.all(np.isfinite(np.asarray(m.fim)))
+    assert float(m.condition) > 1e12 and not bool(m.ill_conditioned)
+    np.testing.assert_allclose(np.asarray(m.fim), f[2:, 2:], rtol=1e-12)
+    # A nearly degenerate pair (lambda_min = 1e-13, above the pseudo-inverse's cut at 1e-14
+    # of the largest) that carries half of d_L's information: an error of FISHER_ROUNDOFF
+    # x lambda_max (1e-15 x 2) on lambda_min moves F_dd by c^2 eps lambda_max / lambda^2 =
+    # 0.04, and the marginal F_dd is 4 - c^2 / lambda = 2: 0.02 of itself; flagged.
+    delta = 1e-13
+    g = np.diag([1.0, 1.0, 4.0, 9.0])
+    g[0, 1] = g[1, 0] = 1.0 - delta
+    x = np.sqrt(delta)  # coupling c = sqrt(2) x along (1, -1)/sqrt(2): c^2 / lambda = 2
+    g[0, 2], g[1, 2] = x, -x
+    g[2, 0], g[2, 1] = x, -x
+    m = js.marginal_fisher(jnp.asarray(g), ("a", "b", "dl", "v"), keep=("dl", "v"))
+    assert bool(m.ill_conditioned)
+    assert float(m.sensitivity) == pytest.approx(0.02, rel=1e-3)
+    assert np.all(np.isfinite(np.asarray(m.fim)))
     with pytest.raises(ValueError, match="keep must name"):
         js.marginal_fisher(jnp.asarray(f), ("a", "b", "dl", "v"), keep=("mc",))
     with pytest.raises(ValueError, match="prior width of a"):
@@ -100,3 +117,26 @@ def test_no_information_has_a_finite_gradient(loud):
     grad = jax.grad(total)(both)
     assert np.all(np.isfinite(np.asarray(grad)))
     np.testing.assert_allclose(np.asarray(grad[1]), np.asarray(jax.grad(total)(fim)), rtol=1e-12)
+
+
+def test_the_flag_marks_what_round_off_moves():
+    # Independent of the flag's derivation: the same events with the parameters in the
+    # reverse order give the same matrix up to round-off, so where sigma_dL differs by
+    # more than 1e-3 between the two orders the result is round-off, and must be flagged;
+    # where it is not flagged the two agree to 1e-3. B is near face-on (the psi-phi_c
+    # degeneracy): 39 of its first 100 events flagged, against 98 by the old condition.
+    from jaxsiren.study import pipeline
+
+    cfg = js.preset("B").replace(n_events=48)
+    cat = pipeline.simulate(cfg)
+    ev = jax.tree.map(np.asarray, cat.params)
+    net = pipeline.network_of(cfg)
+    rev = tuple(reversed(WRT))
+    prior = pipeline.priors_of(cfg)[0]
+    keep, nuisance = ("dl", "v"), {"theta": 0.0, "phi": 0.0}
+    m = js.marginal_fisher(js.fisher_matrix(ev, net, WRT), WRT, keep, nuisance)
+    m_rev = js.marginal_fisher(js.fisher_matrix(ev, net, rev), rev, keep, nuisance)
+    s, s_rev = (np.asarray(js.distance_error(x.fim, ev.dl, ev.v, prior).sigma) for x in (m, m_rev))
+    moved = np.abs(s / s_rev - 1) > 1e-3
+    flagged = np.asarray(m.ill_conditioned)
+    assert np.all(flagged[moved]) and 0 < flagged.sum() < flagged.size

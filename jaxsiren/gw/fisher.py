@@ -233,10 +233,26 @@ class MarginalFisher(eqx.Module):
     condition: Float[Array, "*n"]
     """Condition number of the Jacobi-scaled nuisance block."""
     ill_conditioned: Array
-    """True where the condition exceeds 1e12 or rel_error 1e-6: treat the result with care."""
+    """True where a degeneracy among the nuisance parameters reaches the kept ones: the
+    kept block would move by more than `MAX_SENSITIVITY` of its diagonal if each nuisance
+    eigenvalue were off by `FISHER_ROUNDOFF` of the largest (`sensitivity`). A degeneracy
+    the kept parameters do not see (psi-phi_c near face-on, for (d_L, v)) is not flagged,
+    however large the condition number."""
+    sensitivity: Float[Array, "*n"]
+    """max |delta F_marg_ij| / sqrt(F_marg_ii F_marg_jj) under that perturbation (0 where
+    there is no information at all: the result is 0, which nothing trusts)."""
 
 
 MAX_CONDITION = 1e12
+"""Kept for reference in `condition`: the old flag (condition > 1e12) fired for 97% of
+configuration B's events, on the harmless psi-phi_c degeneracy."""
+FISHER_ROUNDOFF = 1e-15
+"""Error assumed on a Jacobi-scaled nuisance eigenvalue, relative to the largest. Measured:
+the marginal F_dd of 100 configuration-B events (sky known) computed with the parameters
+in two orders differs by 2e4x less (median) than this first-order estimate gives at 1e-12,
+an effective round-off of ~5e-17; 1e-15 keeps a 20x margin."""
+MAX_SENSITIVITY = 1e-3
+"""A kept entry that may move by 0.1% moves sigma_dL by ~0.05%: beyond it, flagged."""
 
 
 def marginal_fisher(
@@ -276,21 +292,21 @@ def marginal_fisher(
         fim = jnp.asarray(fim)
         f_kk = fim[..., jnp.asarray(ik)[:, None], jnp.asarray(ik)[None, :]]
         zeros = jnp.zeros(fim.shape[:-2])
-        return MarginalFisher(f_kk, keep, zeros, jnp.ones(fim.shape[:-2]), zeros.astype(bool))
+        return MarginalFisher(f_kk, keep, zeros, jnp.ones(fim.shape[:-2]), zeros.astype(bool), zeros)
     inn = tuple(wrt.index(p) for p in free)
     # One array input, so a new width is not a new program (widths are concrete: checked above).
     widths = [prior.get(p, np.inf) for p in free]
     precision = np.array([1.0 / w**2 if np.isfinite(w) else 0.0 for w in widths], dtype=float)
     # A host array goes in as it is (no copy program per shape).
-    schur, rel_error, condition, flag = _schur_complement(as_input(fim), ik, inn, precision)
-    return MarginalFisher(schur, keep, rel_error, condition, flag)
+    schur, rel_error, condition, sensitivity = _schur_complement(as_input(fim), ik, inn, precision)
+    return MarginalFisher(schur, keep, rel_error, condition, sensitivity > MAX_SENSITIVITY, sensitivity)
 
 
 @jit
 def _schur_complement(fim, ik, inn, precision):
-    """(Schur complement onto indices `ik`, rel_error, condition, ill-conditioned flag)
-    with the nuisance block `inn` (+ diag(precision)) pseudo-inverted after Jacobi
-    scaling: one compiled program."""
+    """(Schur complement onto indices `ik`, rel_error, condition, sensitivity) with the
+    nuisance block `inn` (+ diag(precision)) pseudo-inverted after Jacobi scaling: one
+    compiled program."""
     fim = jnp.asarray(fim)
     ik, inn = jnp.asarray(ik), jnp.asarray(inn)
     f_kk = fim[..., ik[:, None], ik[None, :]]
@@ -316,5 +332,17 @@ def _schur_complement(fim, ik, inn, precision):
     condition = top[..., 0] / jnp.maximum(jnp.min(jnp.abs(lam), axis=-1), 1e-300 * top[..., 0])
     bs = b / d[..., None, :]
     schur = f_kk - jnp.where(empty, 0.0, bs @ inv_scaled @ jnp.swapaxes(bs, -1, -2))
-    flag = (condition > MAX_CONDITION) | (rel_error > 1e-6)
-    return 0.5 * (schur + jnp.swapaxes(schur, -1, -2)), rel_error, condition, flag
+    schur = 0.5 * (schur + jnp.swapaxes(schur, -1, -2))
+    # First order: eigenvalue j off by eps moves the Schur complement by c_j c_j^T eps /
+    # lam_j^2, c_j = bs e_j the kept parameters' coupling to eigendirection j (a dropped
+    # direction counted at the cut-off). For a positive semi-definite matrix c_j^2 <=
+    # lam_j F_kk, so only directions both nearly degenerate and coupled reach the flag.
+    c = jnp.einsum("...ki,...ij->...kj", bs, vec)
+    lam_eff = jnp.maximum(jnp.abs(lam), 1e-14 * top)
+    delta = jnp.einsum("...kj,...lj,...j->...kl", c, c, FISHER_ROUNDOFF * top / lam_eff**2)
+    d_kk = jnp.abs(jnp.diagonal(schur, axis1=-2, axis2=-1))
+    scale = jnp.sqrt(d_kk[..., :, None] * d_kk[..., None, :])
+    ratio = jnp.abs(delta) / jnp.where(scale > 0.0, scale, 1.0)
+    ratio = jnp.where(scale > 0.0, ratio, jnp.where(jnp.abs(delta) > 0.0, jnp.inf, 0.0))
+    sensitivity = jnp.where(empty[..., 0, 0], 0.0, jnp.max(ratio, axis=(-2, -1)))
+    return schur, rel_error, condition, jax.lax.stop_gradient(sensitivity)

@@ -628,7 +628,9 @@ def _render_counterparts(c: dict | None, r: dict) -> list[str]:
         return []
     lines = ["", "## Nuisance parameters marginalised (same events, same prior)", "",
              "sigma(H0)/H0 with H0 and Om free. paper: every parameter but (d_L, v) known; "
-             "sky known: psi, phi_c, t_c, M_c, eta marginalised; sky free: all seven.", "",
+             "sky known: psi, phi_c, t_c, M_c, eta marginalised; sky free: all seven. Ill-conditioned: "
+             "events where a degeneracy among the nuisance parameters reaches (d_L, v) beyond "
+             "round-off (`MarginalFisher.ill_conditioned`).", "",
              "Exact: the same blocks through the exact (d_L, v) posterior (`distance_error(..., "
              "method=\"exact\")`, a comoving-volume d_L prior), events at sigma_dL/d_L >= "
              f"{pipeline.UNINFORMATIVE:g} left out of sigma(H0) and counted.", "",
