@@ -72,13 +72,12 @@ _PUBLIC = {
         "MeasuredVPrior",
         "Prior",
         "TabulatedPrior",
-        "distance_error",
     ),
+    "jaxsiren.sirens.distance_errors": ("distance_error", "fisher_validity"),
     "jaxsiren.sirens.exact_posterior": (
         "DistancePrior",
         "NoiseAveragedError",
         "exact_distance_error",
-        "fisher_validity",
     ),
     "jaxsiren.sirens.error_budget": (
         "BudgetErrors",

@@ -15,12 +15,8 @@ import pytest
 import jaxsiren as js
 from jaxsiren.gw.fisher import polarisation_fisher
 from jaxsiren.gw.network import polarisation_snr2, whitened_strain
-from jaxsiren.sirens.exact_posterior import (
-    FISHER_TOLERANCE,
-    DistancePrior,
-    amplitude_gram,
-    exact_distance_error,
-)
+from jaxsiren.sirens.distance_errors import FISHER_TOLERANCE
+from jaxsiren.sirens.exact_posterior import DistancePrior, amplitude_gram, exact_distance_error
 
 ALL_PARAMETERS = js.PARAMETER_NAMES
 NUISANCE = ("mc", "eta", "theta", "phi", "psi", "tc", "phic")

@@ -9,7 +9,7 @@ import pytest
 import jaxsiren as js
 
 fisher = importlib.import_module("jaxsiren.gw.fisher")
-priors = importlib.import_module("jaxsiren.sirens.priors")
+errors = importlib.import_module("jaxsiren.sirens.distance_errors")
 
 ET1 = js.et_triangle()[0]
 ONE_IFO = js.network((ET1,))
@@ -41,7 +41,7 @@ def test_simplified_fisher_face_on(sigma_v):
     # sigma/d_L = sqrt(1/rho^2 + sigma_v^2). Exact algebra, so 1e-10.
     ev = single_detector_event(1.0)
     fim, rho, _, _ = stationary(ev)
-    err = priors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(sigma_v), method="gaussian")
+    err = errors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(sigma_v), method="gaussian")
     assert float(err.sigma / ev.dl) == pytest.approx(math.sqrt(1 / float(rho) ** 2 + sigma_v**2), rel=1e-10)
     assert float(err.bias) == 0.0
 
@@ -56,7 +56,7 @@ def test_varied_mean_prior_formula(v, sigma_v):
     v1 = (2 * v * (1 + v**2) * fp**2 + 4 * v * fc**2) / q2
     v2 = 2 * (1 - v**2) * fp * fc / q2
     k = v1**2 / (1 + v2**2 * sigma_v**2 * rho**2)
-    err = priors.distance_error(fim, ev.dl, ev.v, js.MeasuredVPrior(sigma_v), method="gaussian")
+    err = errors.distance_error(fim, ev.dl, ev.v, js.MeasuredVPrior(sigma_v), method="gaussian")
     assert float(err.sigma / ev.dl) == pytest.approx(float(jnp.sqrt(1 / rho**2 + k * sigma_v**2)), rel=1e-10)
 
 
@@ -65,12 +65,12 @@ def test_posterior_approaches_gaussian_far_from_truncation():
     ev = single_detector_event(0.7)
     fim, _, _, _ = stationary(ev)
     prior = js.MeasuredVPrior(0.003)
-    post = priors.distance_error(fim, ev.dl, ev.v, prior)
-    gauss = priors.distance_error(fim, ev.dl, ev.v, prior, method="gaussian")
+    post = errors.distance_error(fim, ev.dl, ev.v, prior)
+    gauss = errors.distance_error(fim, ev.dl, ev.v, prior, method="gaussian")
     assert float(post.sigma) == pytest.approx(float(gauss.sigma), rel=1e-12)
     assert abs(float(post.bias)) < 1e-10 * float(ev.dl)
     # The quadrature path agrees with the closed form (96 Gauss-Legendre nodes in iota).
-    quad = priors.distance_error(fim, ev.dl, ev.v, prior, quadrature=True)
+    quad = errors.distance_error(fim, ev.dl, ev.v, prior, quadrature=True)
     assert float(quad.sigma) == pytest.approx(float(post.sigma), rel=1e-8)
 
 
@@ -98,8 +98,8 @@ def batch_fisher():
 )
 def test_closed_form_equals_quadrature(batch_fisher, prior):
     ev, fim = batch_fisher
-    a = priors.distance_error(fim, ev.dl, ev.v, prior)
-    b = priors.distance_error(fim, ev.dl, ev.v, prior, quadrature=True)
+    a = errors.distance_error(fim, ev.dl, ev.v, prior)
+    b = errors.distance_error(fim, ev.dl, ev.v, prior, quadrature=True)
     # 96-node Gauss-Legendre on a window of +-12 sigma: converged to round-off.
     np.testing.assert_allclose(b.sigma, a.sigma, rtol=1e-9)
     np.testing.assert_allclose(b.bias, a.bias, atol=1e-9 * float(jnp.max(ev.dl)))
@@ -109,29 +109,29 @@ def test_jet_prior_close_to_face_on_prior(batch_fisher):
     # Paper Sec. 5.3: sigma_iota = arccos(1 - 0.003) gives errors "indistinguishable" from
     # sigma_v = 0.003; the two priors are not the same, so compare the means to 10%.
     ev, fim = batch_fisher
-    jet = priors.distance_error(fim, ev.dl, ev.v, js.JetPrior(math.acos(1 - 0.003)))
-    face = priors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(0.003))
+    jet = errors.distance_error(fim, ev.dl, ev.v, js.JetPrior(math.acos(1 - 0.003)))
+    face = errors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(0.003))
     assert bool(jnp.all(jnp.isfinite(jet.sigma)))
     ratio = float(jnp.mean(jet.sigma / ev.dl) / jnp.mean(face.sigma / ev.dl))
     assert 0.9 < ratio < 1.1
     # Converged in the node count.
-    jet2 = priors.distance_error(fim, ev.dl, ev.v, js.JetPrior(math.acos(1 - 0.003)), n_nodes=400)
+    jet2 = errors.distance_error(fim, ev.dl, ev.v, js.JetPrior(math.acos(1 - 0.003)), n_nodes=400)
     np.testing.assert_allclose(jet.sigma, jet2.sigma, rtol=1e-7)
     with pytest.raises(ValueError, match="Gaussian in v"):
-        priors.distance_error(fim, ev.dl, ev.v, js.JetPrior(0.1), method="gaussian")
+        errors.distance_error(fim, ev.dl, ev.v, js.JetPrior(0.1), method="gaussian")
 
 
 def test_singular_without_prior_is_inf_not_nan():
     ev = single_detector_event(1.0)
     fim, _, _, _ = stationary(ev)
-    g = priors.distance_error(
+    g = errors.distance_error(
         fim, ev.dl, ev.v, js.MeasuredVPrior(1e-300) if False else None, method="posterior"
     )
     assert bool(jnp.isfinite(g.sigma)) and not bool(g.singular)
     with pytest.raises(ValueError, match="Gaussian in v"):
-        priors.distance_error(fim, ev.dl, ev.v, None, method="gaussian")
+        errors.distance_error(fim, ev.dl, ev.v, None, method="gaussian")
     # A vanishing prior precision makes Fisher + prior singular at v = 1: inf, flagged.
-    tiny = priors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(1e150), method="gaussian")
+    tiny = errors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(1e150), method="gaussian")
     assert bool(tiny.singular) and math.isinf(float(tiny.sigma)) and not math.isnan(float(tiny.bias))
 
 
@@ -139,7 +139,7 @@ def test_gradient_with_respect_to_sigma_v(batch_fisher):
     ev, fim = batch_fisher
 
     def mean_error(sigma_v):
-        return jnp.mean(priors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(sigma_v)).sigma / ev.dl)
+        return jnp.mean(errors.distance_error(fim, ev.dl, ev.v, js.FaceOnPrior(sigma_v)).sigma / ev.dl)
 
     g = jax.grad(mean_error)(0.05)
     fd = (mean_error(0.05 + 1e-6) - mean_error(0.05 - 1e-6)) / 2e-6
@@ -152,7 +152,7 @@ def test_prior_validation():
     with pytest.raises(ValueError, match="sigma_iota"):
         js.JetPrior(0.0)
     with pytest.raises(ValueError, match="method"):
-        priors.distance_error(jnp.eye(2), 1.0, 0.5, js.FaceOnPrior(0.1), method="laplace")
+        errors.distance_error(jnp.eye(2), 1.0, 0.5, js.FaceOnPrior(0.1), method="laplace")
 
 
 def test_what_is_no_fisher_block_is_refused_or_flagged():

@@ -37,6 +37,7 @@ from jaxsiren.gw.fisher import invert_fisher, polarisation_fisher
 from jaxsiren.gw.network import Network, polarisation_snr2
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
+from jaxsiren.sirens.distance_errors import distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, total_error
 from jaxsiren.sirens.population import (
     Population,
@@ -47,7 +48,7 @@ from jaxsiren.sirens.population import (
     redshift_table,
     table_from_density,
 )
-from jaxsiren.sirens.priors import FlatPrior, TabulatedPrior, distance_error
+from jaxsiren.sirens.priors import FlatPrior, TabulatedPrior
 
 DEFAULT_LOCAL_RATE = 300.0
 """Local BNS merger rate [Gpc^-3 yr^-1]: the fiducial of Nitz & Dal Canton 2021

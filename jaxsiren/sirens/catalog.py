@@ -24,6 +24,7 @@ from jaxsiren.gw.localisation import SKY, sky_area
 from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
+from jaxsiren.sirens.distance_errors import distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative, sigma_dl_0, total_error
 from jaxsiren.sirens.exact_posterior import DistancePrior
 from jaxsiren.sirens.population import (
@@ -34,7 +35,7 @@ from jaxsiren.sirens.population import (
     draw_sources,
     redshift_table,
 )
-from jaxsiren.sirens.priors import Prior, distance_error
+from jaxsiren.sirens.priors import Prior
 
 # Column name (with unit) -> field of Catalog, in file order.
 COLUMNS = {

@@ -190,32 +190,6 @@ def _exact_chunk(batch, shared):
     return tuple(jnp.where(good, x, jnp.inf if i < 2 else 0.0) for i, x in enumerate(out)) + (~good,)
 
 
-FISHER_TOLERANCE = 0.1
-"""Our assumption: a Fisher (d_L) error within 10% of the exact one is trusted. The paper's
-GRB priors stay within 5-8% of the exact posterior down to rho = 12 (a brute-force grid);
-beyond 10% the Gaussian, not the signal, sets the error."""
-UNINFORMATIVE = 1.0
-"""Our assumption: an event whose exact sigma_dL/d_L reaches 1 does not measure its
-distance; it is left out of sigma(H0), and counted."""
-
-
-def fisher_validity(
-    fim, dl, v, prior: Prior | None = None, distance_prior=None, method="posterior", **options
-):
-    """(sigma_Fisher / sigma_exact, sigma_exact) of each event: how far the error of
-    `distance_error(fim, dl, v, prior, method)` is from the exact posterior's of the same
-    block (1: the Gaussian holds; beyond `FISHER_TOLERANCE` it fails). Where both are
-    infinite (no information) the ratio is 1; where only the Fisher one is, inf; where
-    only the exact one is, 0."""
-    from jaxsiren.sirens.priors import distance_error  # the Fisher side; this module builds on priors
-
-    gauss = distance_error(fim, dl, v, prior, method, distance_prior=distance_prior).sigma
-    exact = exact_error_from_fisher(fim, dl, v, prior, distance_prior, **options).sigma
-    both_inf = jnp.isinf(gauss) & jnp.isinf(exact)
-    ratio = jnp.where(jnp.isinf(exact), 0.0, gauss / jnp.where(jnp.isinf(exact), 1.0, exact))
-    return jnp.where(both_inf, 1.0, ratio), exact
-
-
 def amplitude_gram(fim, dl, v):
     """(P, C, X): the amplitudes' Fisher matrix [[P, C], [C, X]] of a (d_L, v) Fisher
     block `fim` at the true `dl` [Mpc] and `v`: $F = J^T G J$ with J the Jacobian of
@@ -321,12 +295,9 @@ def _exact(
 
 
 __all__ = [
-    "FISHER_TOLERANCE",
-    "UNINFORMATIVE",
     "DistancePrior",
     "NoiseAveragedError",
     "amplitude_gram",
     "exact_distance_error",
     "exact_error_from_fisher",
-    "fisher_validity",
 ]

@@ -63,9 +63,10 @@ from jaxsiren.gw.fisher import fisher_matrix
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
+from jaxsiren.sirens.distance_errors import distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative
 from jaxsiren.sirens.population import draw_sources, redshift_table
-from jaxsiren.sirens.priors import FaceOnPrior, Prior, distance_error
+from jaxsiren.sirens.priors import FaceOnPrior, Prior
 from jaxsiren.study.assemble import (
     cosmology_of,
     counterpart_of,

@@ -33,10 +33,11 @@ from jaxsiren.gw.localisation import area_fraction_below
 from jaxsiren.gw.network import network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.catalog import Catalog, simulate_catalog
+from jaxsiren.sirens.distance_errors import FISHER_TOLERANCE, UNINFORMATIVE, distance_error, fisher_validity
 from jaxsiren.sirens.error_budget import lensing_error
-from jaxsiren.sirens.exact_posterior import FISHER_TOLERANCE, UNINFORMATIVE, DistancePrior, fisher_validity
+from jaxsiren.sirens.exact_posterior import DistancePrior
 from jaxsiren.sirens.population import redshift_table
-from jaxsiren.sirens.priors import FaceOnPrior, FlatPrior, distance_error
+from jaxsiren.sirens.priors import FaceOnPrior, FlatPrior
 from jaxsiren.sirens.stream import DEFAULT_PART_SIZE, StreamedCatalog, stream_catalog
 from jaxsiren.study.assemble import (
     cosmology_of,

@@ -23,8 +23,8 @@ from jaxsiren.analysis.inference import fisher_sigmas
 from jaxsiren.analysis.rates import bns_rate_per_yr
 from jaxsiren.gw.duty_cycle import with_duty_cycle
 from jaxsiren.sirens.catalog import Catalog, simulate_catalog
+from jaxsiren.sirens.distance_errors import FISHER_TOLERANCE
 from jaxsiren.sirens.error_budget import ErrorBudget, total_error
-from jaxsiren.sirens.exact_posterior import FISHER_TOLERANCE
 from jaxsiren.sirens.priors import FlatPrior
 from jaxsiren.study import pipeline
 from jaxsiren.study.assemble import cosmology_of, network_of, population_of
