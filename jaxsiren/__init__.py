@@ -21,6 +21,7 @@ README's ten-line cold start.
 import importlib
 
 _PUBLIC = {
+    "jaxsiren.analysis.fisher_check": ("FisherCheck", "check_event"),
     "jaxsiren.analysis.gp": ("fit_gp", "hubble_from_distances", "reconstruct"),
     "jaxsiren.analysis.inference": ("cosmology_fisher", "fisher_sigmas", "sample_posterior"),
     "jaxsiren.analysis.rates": ("GWSelection", "JointRates", "gw_selection", "joint_rates"),
@@ -61,6 +62,7 @@ _PUBLIC = {
         "strain_phase",
         "time_to_merger",
     ),
+    "jaxsiren.gw.likelihood": ("dense_log_likelihood", "heterodyne", "log_likelihood"),
     "jaxsiren.sirens.catalog": ("Catalog", "simulate_catalog"),
     "jaxsiren.sirens.catalog_io": ("read_catalog", "write_catalog"),
     "jaxsiren.sirens.population": ("FiducialSFR", "HopkinsSFR", "KistlerSFR", "Population"),

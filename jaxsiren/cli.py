@@ -202,6 +202,20 @@ def cmd_gp(args, say):
     say(f"H(z) to 10% up to z = {res['gp_z_10pct']:.2f} -> {files[0]}")
 
 
+def cmd_validate_fisher(args, say):
+    from jaxsiren._io import atomic_write
+    from jaxsiren.study import validate
+
+    cat, cfg = _catalog_and_config(args.catalog)
+    nuts = {"n_warmup": args.warmup, "n_samples": args.samples}
+    rows = validate.validate_catalog(cat, cfg, args.events, args.seed, **nuts)
+    say("\n".join(validate.render(rows)))
+    if args.out:
+        text = json.dumps([validate.as_dict(c) for c in rows], indent=1).encode()
+        atomic_write(Path(args.out), lambda f: f.write(text))
+        say(f"-> {args.out}")
+
+
 def cmd_plot(args, say):
     import numpy as np
 
@@ -400,6 +414,15 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("gp", help="GP reconstruction of H(z) from a catalog")
     g.add_argument("catalog")
     g.add_argument("--out", default=".")
+    vf = sub.add_parser(
+        "validate-fisher", help="check a catalog's Fisher errors against NUTS on the full likelihood"
+    )
+    vf.add_argument("catalog")
+    vf.add_argument("--events", type=int, default=20, help="events at evenly spaced SNR ranks")
+    vf.add_argument("--warmup", type=int, default=400)
+    vf.add_argument("--samples", type=int, default=600, help="per chain (2 chains)")
+    vf.add_argument("--seed", type=int, default=0)
+    vf.add_argument("--out", help="write the table as JSON")
     pl = sub.add_parser("plot", help="the catalog figures")
     pl.add_argument("catalog")
     pl.add_argument("--out", default=".")
@@ -476,6 +499,7 @@ COMMANDS = {
     "fit": cmd_fit,
     "gp": cmd_gp,
     "plot": cmd_plot,
+    "validate-fisher": cmd_validate_fisher,
     "design": cmd_design,
 }
 
