@@ -10,8 +10,9 @@ is ~1 wherever the posterior is near Gaussian and NUTS follows the banana where 
 Priors (our assumptions, each a user's choice in a real analysis): flat in t_c, phi, M_c
 and eta (on (0, 1/4]); isotropic sky (sin theta); the analysis prior on the inclination
 (`Prior.log_density_iota`, sampled in iota, so isotropy's sin(iota) is no singularity);
-the d_L prior of `DistancePrior`; psi within pi/4 and phi_c within pi/2 of the truth. The
-last removes the exact symmetry (psi, phi_c) -> (psi + pi/2, phi_c + pi/2) of the strain,
+the d_L prior of `DistancePrior`; psi within pi/4 and phi_c within pi/2 of the truth
+(sampled through a tanh map onto those windows, so NUTS meets no wall there). The last
+removes the exact symmetry (psi, phi_c) -> (psi + pi/2, phi_c + pi/2) of the strain,
 a second mode with the same d_L, and cuts the psi-phi_c ridge of face-on sources, which d_L
 does not see.
 
@@ -64,16 +65,22 @@ class FisherCheck(eqx.Module):
 
 def _log_posterior(z, ev0, net, het, x0, back, prior, dprior, v0):
     x = x0 + back @ z
+    # psi and phi_c map onto their windows smoothly: x0 + w tanh((x - x0) / w), slope 1 at
+    # the truth (so the whitening holds there) and no wall for NUTS to diverge on; the
+    # Jacobian's log(1 - tanh^2) keeps the prior flat on each window.
+    t_psi, t_phic = (jnp.tanh((x[i] - x0[i]) / w) for i, w in ((6, PSI_HALF_WIDTH), (1, PHIC_HALF_WIDTH)))
+    x = x.at[6].set(x0[6] + PSI_HALF_WIDTH * t_psi).at[1].set(x0[1] + PHIC_HALF_WIDTH * t_phic)
+    log_jac = jnp.log1p(-(t_psi**2)) + jnp.log1p(-(t_phic**2))
     tc, phic, mc, eta, theta, phi, psi, iota, dl = (x[i] for i in range(9))
     inside = (
         (mc > 0) & (eta > 0) & (eta <= 0.25) & (theta > 0) & (theta < jnp.pi) & (iota > 0) & (iota < jnp.pi)
-        & (dl > 0) & (jnp.abs(psi - x0[6]) < PSI_HALF_WIDTH) & (jnp.abs(phic - x0[1]) < PHIC_HALF_WIDTH)
+        & (dl > 0) & (jnp.abs(t_psi) < 1) & (jnp.abs(t_phic) < 1)
     )  # fmt: skip
     # Outside the box every term is evaluated at the truth (finite), then replaced by -inf.
     xs = jnp.where(inside, x, x0)
     log_l = log_likelihood(xs, ev0, net, het, SAMPLED)
     log_p = jnp.log(jnp.sin(xs[4])) + prior.log_density_iota(xs[7], v0) + dprior.log_prob(xs[8])
-    return jnp.where(inside, log_l + log_p, -jnp.inf)
+    return jnp.where(inside, log_l + log_p + log_jac, -jnp.inf)
 
 
 def _whitening(ev0, net):
