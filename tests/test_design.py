@@ -4,6 +4,8 @@ Independent references: the catalog pipeline (`simulate_catalog` + `fisher_summa
 hard cut through the public, non-traced entry points) and central finite differences.
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -193,3 +195,34 @@ def test_counterpart_design_gradients_reach_the_jet(cosmo):
         fd = float(fn(eqx.tree_at(get, design, x + h)) - fn(eqx.tree_at(get, design, x - h))) / (2 * h)
         assert float(get(grad)) == pytest.approx(fd, rel=1e-4)
         assert float(get(grad)) != 0.0
+
+
+def test_exact_method_forecast_is_the_exact_catalog(setup_c):
+    # method = "exact" through the forecast: at the hard cut it selects the catalog's events
+    # and gives each the error a catalog simulated with method "exact" gives (the same d_L
+    # prior, comoving in the fiducial cosmology): sigma(H0) to 1e-9, as the paper's method.
+    cfg, _, sample, design = setup_c
+    cfg = cfg.replace(method="exact")
+    cat = js.simulate_catalog(
+        jax.random.key(cfg.seed), network=js.assemble.network_of(cfg, **GRID),
+        population=js.assemble.population_of(cfg), prior=js.FaceOnPrior(cfg.sigma_v),
+        cosmo=js.assemble.cosmology_of(cfg), snr_threshold=cfg.threshold, n_events=cfg.n_events,
+        batch_size=256, method="exact",
+    )  # fmt: skip
+    exact = dataclasses.replace(design, method="exact")
+    f = js.forecast(exact, sample, tau=1e-7)
+    ref = pipeline.fisher_summary(cat, cfg)
+    assert float(f.sigma_H0_over_H0) == pytest.approx(ref["sigma_H0_over_H0"], rel=1e-9)
+    # d sigma(H0)/d sigma_v through the exact posterior against central differences
+    # (h = 1e-5 relative: truncation ~1e-10, round-off ~1e-11 of sigma; 1e-5 relative).
+    fn = lambda d: js.forecast(d, sample).sigma_H0_over_H0  # noqa: E731
+    grad = jax.jit(jax.grad(fn))(exact)
+    x = float(exact.sigma_v)
+    h = 1e-5 * x
+    fd = (
+        float(fn(eqx.tree_at(lambda d: d.sigma_v, exact, x + h)))
+        - float(fn(eqx.tree_at(lambda d: d.sigma_v, exact, x - h)))
+    ) / (2 * h)
+    assert float(grad.sigma_v) == pytest.approx(fd, rel=1e-5)
+    with pytest.raises(ValueError, match="method must be one of"):
+        dataclasses.replace(design, method="laplace")

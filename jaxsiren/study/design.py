@@ -63,8 +63,9 @@ from jaxsiren.gw.fisher import fisher_matrix
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
-from jaxsiren.sirens.distance_errors import distance_error
+from jaxsiren.sirens.distance_errors import METHODS, distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative
+from jaxsiren.sirens.exact_posterior import DistancePrior
 from jaxsiren.sirens.population import draw_sources, redshift_table
 from jaxsiren.sirens.priors import FaceOnPrior, Prior
 from jaxsiren.study.assemble import (
@@ -122,8 +123,14 @@ class Design(eqx.Module):
     """The fraction of detected mergers that get a counterpart and a host redshift, in
     (0, 1]: a per-year forecast without a counterpart model needs it (with one, it is a
     further factor on the GRB's detection probability, e.g. the chance of a host redshift)."""
+    method: str = eqx.field(static=True, default="posterior")
+    """How each event's d_L error follows from its Fisher block (`distance_error`):
+    "posterior" (the paper's), "gaussian", or "exact" (the exact (d_L, v) posterior, a d_L
+    prior uniform in comoving volume of the sample's cosmology)."""
 
     def __check_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.prior not in PRIOR_KINDS:
             raise ValueError(f"prior must be one of {PRIOR_KINDS}, got {self.prior!r}")
         if (self.prior == "implied") != (self.analysis_prior is not None):
@@ -169,6 +176,7 @@ class Design(eqx.Module):
             observing_years=None if observing_years is None else float(observing_years),
             local_rate=float(cfg.local_rate),
             counterpart_fraction=None if counterpart_fraction is None else float(counterpart_fraction),
+            method=cfg.method,
         )
 
 
@@ -326,7 +334,11 @@ def forecast_terms(
         weight = weight * detection_probability(*design.counterpart, sample.z, ev.dl, v)
     analysis = analysis_prior_of(design)
     tiled = jnp.tile(ev.dl, n_states), jnp.tile(v, n_states)
-    err = distance_error(fim.reshape(-1, 2, 2), *tiled, analysis, chunk_size=chunk_size, devices=devices)
+    dprior = DistancePrior.comoving(sample.cosmo) if design.method == "exact" else None
+    err = distance_error(
+        fim.reshape(-1, 2, 2), *tiled, analysis, design.method, distance_prior=dprior,
+        chunk_size=chunk_size, devices=devices,
+    )  # fmt: skip
     sigma_inst = err.sigma.reshape(n_states, n)
     sigma_tot = design.error_budget.total_at(sigma_inst, sample.z, ev.dl, sample.ddl_dz, sample.hubble)
     return EventTerms(
