@@ -1,7 +1,8 @@
 """Throughput of the exact (d_L, v) posterior (`exact_distance_error`): events per second,
 zero-noise and noise-averaged (5 x 5 Gauss-Hermite realisations), after compilation, for a
 batch of BNS on ET+CE with the flat and the paper's face-on prior; the Fisher-based
-"posterior" error of the same events beside it.
+"posterior" error of the same events beside it, and the exact error from their (d_L, v)
+Fisher blocks (``distance_error(..., "exact")``, what catalogs with method = "exact" run).
 
 Usage: python benchmarks/bench_exact_posterior.py [--small]
 """
@@ -42,6 +43,8 @@ for name, prior in (("flat", js.FlatPrior()), ("face_on_0.05", js.FaceOnPrior(0.
     _, t_exact, sigma_exact = timed(exact, prior)
     _, t_fisher, sigma_fisher = timed(js.distance_error, fim, ev.dl, ev.v, prior)
     _, t_noise, _ = timed(exact, prior, True, repeat=1)
+    # From the (d_L, v) Fisher block (what catalogs with method = "exact" run).
+    _, t_block, _ = timed(js.distance_error, fim, ev.dl, ev.v, prior, "exact")
     ratio = np.asarray(sigma_exact) / np.asarray(sigma_fisher.sigma)
     quantiles = [round(float(q), 4) for q in np.quantile(ratio, [0.1, 0.5, 0.9])]
     emit(
@@ -51,6 +54,7 @@ for name, prior in (("flat", js.FlatPrior()), ("face_on_0.05", js.FaceOnPrior(0.
             "n_events": n,
             "zero_noise_events_per_s": round(n / t_exact, 1),
             "noise_averaged_events_per_s": round(m / t_noise, 1),
+            "from_fisher_block_events_per_s": round(n / t_block, 1),
             "fisher_posterior_events_per_s": round(n / t_fisher, 1),
             "exact_over_fisher_sigma_quantiles": quantiles,
         }

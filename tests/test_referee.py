@@ -88,3 +88,24 @@ def test_exact_check_and_exact_catalogs_agree(stage):
     assert x["sigma_H0_over_H0_exact"] == pytest.approx(s[0] / cfg.H0, rel=1e-12)
     assert x["ratio_quantiles"]["0.05"] == pytest.approx(1.0, rel=1e-12)
     assert x["ratio_quantiles"]["0.95"] == pytest.approx(1.0, rel=1e-12)
+
+
+def test_marginalised_rows_with_exact_columns(stage):
+    # What the full run adds beside each marginalised row (the smoke run leaves it out):
+    # marginalising only removes information, so sigma(H0) grows from the paper's block to
+    # the sky known to the sky free, under the Fisher and the exact errors alike.
+    from jaxsiren.study import report
+
+    cats, _ = stage
+    rows = pipeline.marginalised_comparison(cats["B"], _cfg_of("B"), exact=True)
+    assert list(rows) == ["paper", "sky known", "sky free"]
+    s = [rows[k]["sigma_H0_over_H0"] for k in rows]
+    x = [rows[k]["exact"]["sigma_H0_over_H0_exact"] for k in rows]
+    assert s[0] <= s[1] <= s[2] and x[0] <= x[1] * (1 + 1e-9) and x[1] <= x[2] * (1 + 1e-9)
+    text = "\n".join(
+        report._render_counterparts({"marginalised": {"B": rows}, "rates": [], "jet_catalogs": {}}, {})
+    )
+    assert "| B | sky free |" in text and "exact: left out" in text
+    assert not re.search(r"\bnan\b", text, flags=re.IGNORECASE)
+    empty = "\n".join(report._render_counterparts({"marginalised": {}, "rates": [], "jet_catalogs": {}}, {}))
+    assert "`--fast` leaves this section out" in empty

@@ -43,6 +43,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._checks import check_range
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
+from jaxsiren._compile import jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.cosmology import Cosmology, luminosity_distance
 from jaxsiren.sirens.priors import V_RANGE, DistanceError, FlatPrior, Prior
@@ -81,13 +82,7 @@ class DistancePrior(eqx.Module):
         """Uniform in comoving volume and source-frame time: p(z) ~ dV_C/dz / (1+z), as a
         density in d_L (divided by d d_L/dz), up to `z_max`."""
         check_range("z_max", z_max, 0.0, 1e3, lo_open=True)
-        z = jnp.geomspace(1e-5, z_max, n)
-        dl = luminosity_distance(cosmo, z)
-        ddl = jax.vmap(jax.grad(lambda x: luminosity_distance(cosmo, x)))(z)
-        d_c = dl / (1.0 + z)
-        # dV_C/dz ~ d_C^2 d d_C/dz and d d_C/dz = (d d_L/dz - d_C)/(1+z).
-        log_p = 2.0 * jnp.log(d_c) + jnp.log((ddl - d_c) / (1.0 + z)) - jnp.log1p(z) - jnp.log(ddl)
-        return cls(jnp.log(dl), log_p)
+        return cls(*_comoving_table(cosmo, jnp.geomspace(1e-5, z_max, n)))
 
     def log_prob(self, dl):
         """ln p(d_L) up to a constant; `_LOG_ZERO` outside the table."""
@@ -98,6 +93,17 @@ class DistancePrior(eqx.Module):
     @property
     def dl_max(self):
         return jnp.exp(self.log_dl[-1])
+
+
+@jit_when_concrete
+def _comoving_table(cosmo: Cosmology, z):
+    """(ln d_L, ln p(d_L)) of `DistancePrior.comoving` on the redshifts `z`: one program."""
+    dl = luminosity_distance(cosmo, z)
+    ddl = jax.vmap(jax.grad(lambda x: luminosity_distance(cosmo, x)))(z)
+    d_c = dl / (1.0 + z)
+    # dV_C/dz ~ d_C^2 d d_C/dz and d d_C/dz = (d d_L/dz - d_C)/(1+z).
+    log_p = 2.0 * jnp.log(d_c) + jnp.log((ddl - d_c) / (1.0 + z)) - jnp.log1p(z) - jnp.log(ddl)
+    return jnp.log(dl), log_p
 
 
 class NoiseAveragedError(eqx.Module):
@@ -190,6 +196,7 @@ def _exact_chunk(batch, shared):
     return tuple(jnp.where(good, x, jnp.inf if i < 2 else 0.0) for i, x in enumerate(out)) + (~good,)
 
 
+@jit_when_concrete
 def amplitude_gram(fim, dl, v):
     """(P, C, X): the amplitudes' Fisher matrix [[P, C], [C, X]] of a (d_L, v) Fisher
     block `fim` at the true `dl` [Mpc] and `v`: $F = J^T G J$ with J the Jacobian of

@@ -352,9 +352,10 @@ def exact_check(cat: Catalog, cfg: Configuration, fim=None, sigma_fisher=None) -
     }
 
 
-def marginalised_comparison(cat: Catalog, cfg: Configuration) -> dict:
+def marginalised_comparison(cat: Catalog, cfg: Configuration, exact: bool = True) -> dict:
     """sigma_dL/d_L per redshift bin and sigma(H0)/H0 of one catalog's events, for each of
-    `MARGINALISATIONS` (the same events and prior; only the Fisher changes)."""
+    `MARGINALISATIONS` (the same events and prior; only the Fisher changes), and with
+    `exact` each block's `exact_check`."""
     net, cosmo = network_of(cfg), cosmology_of(cfg)
     analysis = priors_of(cfg)[0]
     ev = jax.tree.map(jnp.asarray, cat.params)
@@ -380,7 +381,7 @@ def marginalised_comparison(cat: Catalog, cfg: Configuration) -> dict:
                 for b in range(len(Z_BINS) - 1)
             ],
             "ill_conditioned": flagged,
-            "exact": exact_check(cat, cfg, fim),
+            **({"exact": exact_check(cat, cfg, fim)} if exact else {}),
         }
     return out
 

@@ -61,6 +61,15 @@ class Settings:
         # (duty-cycled A-D twins, sky areas) compile per-detector and 9x9 Fisher programs,
         # ~25 s of a cold smoke run, so only the full run makes them.
         self.realistic_twins = not fast
+        # The exact posterior beside each marginalised row: its programs for the 9x9-derived
+        # blocks cost ~7 s of a cold smoke run; A-D's own exact table stays in both.
+        self.exact_marginalised = not fast
+        # The marginalised comparison needs 9x9 Fisher and Schur programs per network (~5 s of
+        # a cold smoke run, which sits at its 60 s budget): the full run only.
+        self.marginalised_configs = () if fast else PAPER_CONFIGS
+        # A GRB-selected catalog draws ~5,600 sources per event (acceptance 1.8e-4): 100
+        # events cost ~6 s of a smoke run, 40 about 2.5 s.
+        self.jet_catalog_events = 40 if fast else self.n_events
         self.sky_events = 0 if fast else 500  # per network and duty cycle; 0: none
         self.sky_duty_cycles = (None, REALISTIC_DUTY_CYCLE)
         # The report embeds the PNGs; the PDFs (for a paper) cost 2 s of a smoke run.
@@ -325,9 +334,10 @@ def _counterparts(r: Run) -> dict:
     a catalog whose events need a detected GRB, analysed with the jet's own prior."""
     cats, st = r.made["catalogs"], r.st
     counterparts = {"marginalised": {}, "rates": [], "jet_catalogs": {}}
-    for k in PAPER_CONFIGS:
+    for k in st.marginalised_configs:
         counterparts["marginalised"][k] = r.store(
-            f"marginalised_{k}", lambda k=k: pipeline.marginalised_comparison(cats[k], r.cfg_of(k))
+            f"marginalised_{k}",
+            lambda k=k: pipeline.marginalised_comparison(cats[k], r.cfg_of(k), exact=st.exact_marginalised),
         )
     joint = []  # (configuration, JointRates) of each rate case
     selections = {}  # network -> its sources and SNRs, shared by its jets and instruments
@@ -347,7 +357,7 @@ def _counterparts(r: Run) -> dict:
         joint.append((cfg, rates))
         counterparts["rates"].append(rates.to_dict())
     for name in JET_CATALOGS:
-        cj = r.cfg_of(name)
+        cj = r.cfg_of(name).replace(n_events=st.jet_catalog_events)
         # Its implied prior is a rate case's own when the sizes agree: not estimated twice.
         shared = [rt for c, rt in joint if assemble.same_joint_rates(c, cj)]
         implied = shared[0] if shared and st.rate_sources == cj.implied_prior_sources else None
@@ -359,6 +369,8 @@ def _counterparts(r: Run) -> dict:
             "median_z": float(np.median(cat.z)),
             "mean_sigma_dl_over_dl": float(np.mean(cat.sigma_inst / cat.dl)),
             "compare_to": name.split("-")[0],
+            "n_events": len(cat),
+            "compare_n_events": len(cats[name.split("-")[0]]),
         }
     r.report("counterparts", len(st.rate_cases), len(st.rate_cases))
     return counterparts
@@ -633,11 +645,14 @@ def _render_counterparts(c: dict | None, r: dict) -> list[str]:
              "round-off (`MarginalFisher.ill_conditioned`).", "",
              "Exact: the same blocks through the exact (d_L, v) posterior (`distance_error(..., "
              "method=\"exact\")`, a comoving-volume d_L prior), events at sigma_dL/d_L >= "
-             f"{pipeline.UNINFORMATIVE:g} left out of sigma(H0) and counted.", "",
+             f"{pipeline.UNINFORMATIVE:g} left out of sigma(H0) and counted (the full run; "
+             "`--fast` leaves them out).", "",
              "| config | Fisher | sigma(H0)/H0 | sigma(Om) | mean sigma_dL/dL | median sigma_dL/dL by z bin "
              f"{list(zip(pipeline.Z_BINS[:-1], pipeline.Z_BINS[1:], strict=True))} | ill-conditioned "
              "| exact: sigma(H0)/H0 | exact: mean sigma_dL/dL | exact: left out |",
              "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    if not c["marginalised"]:
+        lines += ["| (the full run; `--fast` leaves this section out) |" + " |" * 9]
     for k, rows in c["marginalised"].items():
         for label, e in rows.items():
             by_z = ", ".join(_fmt(x, 3) for x in e["sigma_dl_over_dl_by_z"])
@@ -663,15 +678,19 @@ def _render_counterparts(c: dict | None, r: dict) -> list[str]:
             f"{_fmt(e['years_to_0.5pct_H0'], 3)} |"
         )
     lines += ["", "## Catalogs whose events need a detected GRB", "",
-              "| catalog | acceptance | median z | mean sigma_dL/dL | sigma(H0)/H0 | sigma(Om) | "
-              "paper-assumption catalog | its sigma(H0)/H0 |",
-              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+              "At the paper-assumption catalog's size: sigma(H0)/H0 x sqrt(events / its events) "
+              "(sigma ~ 1/sqrt(N) at fixed per-event errors).", "",
+              "| catalog | events | acceptance | median z | mean sigma_dL/dL | sigma(H0)/H0 | sigma(Om) | "
+              "paper-assumption catalog | its sigma(H0)/H0 | ours at its size |",
+              "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for name, e in c["jet_catalogs"].items():
         ref = e["compare_to"]
         ref_s = r[ref]["sigma_H0_over_H0"] if ref in r else None
+        n, n_ref = e.get("n_events"), e.get("compare_n_events")
+        scaled = e["sigma_H0_over_H0"] * math.sqrt(n / n_ref) if n and n_ref else None
         lines.append(
-            f"| {name} | {e['acceptance_rate']:.2e} | {e['median_z']:.2f} | "
+            f"| {name} | {n if n else '-'} | {e['acceptance_rate']:.2e} | {e['median_z']:.2f} | "
             f"{e['mean_sigma_dl_over_dl']:.4f} | {e['sigma_H0_over_H0']:.3%} | {e['sigma_Om']:.4f} | {ref} | "
-            f"{'-' if ref_s is None else f'{ref_s:.3%}'} |"
+            f"{_pct(ref_s)} | {_pct(scaled)} |"
         )
     return lines
