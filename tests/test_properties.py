@@ -176,3 +176,51 @@ def test_v_exactly_one_with_no_prior_is_not_nan():
     ev = as_params([(0.5, 2.7, 0.25, 1.0, 1.0, 2.0, 0.3, 0.0)])
     err = js.distance_error(js.fisher_matrix(ev, NET), ev.dl, ev.v, None, method="posterior")
     assert np.all(np.isfinite(np.asarray(err.sigma))) and math.isfinite(float(err.sigma[0]))
+
+
+# Any float64 a user can type: zero, subnormal, huge, negative, infinite, NaN.
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+matrix_2x2 = st.tuples(any_float, any_float, any_float, st.booleans())
+
+
+@SETTINGS
+@given(
+    st.lists(matrix_2x2, min_size=1, max_size=8), st.floats(0.0, 1.0), st.sampled_from(["posterior", "exact"])
+)
+def test_any_2x2_matrix_is_refused_or_finite_or_flagged(rows, v, method):
+    # Whatever the entries (the whole float64 domain, symmetric or not): distance_error
+    # either refuses the batch with one clear ValueError, or gives every event a sigma that
+    # is finite, or +inf and flagged singular; never NaN in sigma or bias.
+    fim = np.array([[[a, b], [b if sym else c, c]] for a, b, c, sym in rows], dtype=float)
+    v = min(v, 1.0 - 1e-9) if method == "exact" else v  # "exact" refuses |v| = 1 (tested apart)
+    try:
+        err = js.distance_error(fim, 1000.0, v, js.FaceOnPrior(0.05), method)
+    except ValueError as e:
+        assert "fim" in str(e)
+        return
+    sigma, bias, singular = (np.asarray(x) for x in (err.sigma, err.bias, err.singular))
+    assert not np.any(np.isnan(sigma)) and not np.any(np.isnan(bias))
+    assert np.all(np.isfinite(sigma) | (np.isinf(sigma) & singular))
+    assert np.all(sigma[np.isfinite(sigma)] >= 0)
+
+
+# Finite entries up to 1e150: their products stay below float64's 1.8e308 (beyond, a
+# Schur complement's products overflow to inf, and inf - inf is NaN in any code).
+big_float = st.one_of(any_float, st.floats(-1e150, 1e150), st.sampled_from([0.0, 5e-324, -5e-324]))
+
+
+@SETTINGS
+@given(st.lists(st.tuples(big_float, big_float, big_float), min_size=4, max_size=4))
+def test_any_nuisance_block_gives_a_finite_marginal_or_one_error(rows):
+    # marginal_fisher of a symmetric 4x4 built from any float64 entries: one clear error
+    # for what is not finite; else no NaN, whatever the block (indefinite, singular, zero).
+    a = np.array([list(r) + [0.0] for r in rows], dtype=float)
+    f = 0.5 * (a + a.T)
+    if not np.all(np.isfinite(f)):
+        with pytest.raises(ValueError, match="fim must be finite"):
+            js.marginal_fisher(f, ("a", "b", "dl", "v"), keep=("dl", "v"))
+        return
+    if np.max(np.abs(f)) > 1e150:
+        return  # beyond the products' range (above)
+    m = js.marginal_fisher(f, ("a", "b", "dl", "v"), keep=("dl", "v"))
+    assert np.all(np.isfinite(np.asarray(m.fim)))

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from jaxsiren._checks import check_range, require_x64
+from jaxsiren._checks import check_range, is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_input, broadcast_flat, map_chunks, to_device
 from jaxsiren._compile import jit
 from jaxsiren.gw.network import Network, detectors_by_vmap, map_events, whitened_strain
@@ -275,6 +275,8 @@ def marginal_fisher(
     finite for any input; `ill_conditioned` flags where that mattered.
     """
     require_x64("jaxsiren.marginal_fisher")
+    if is_concrete(fim) and not np.all(np.isfinite(np.asarray(fim))):
+        raise ValueError("fim must be finite: a Fisher matrix has no inf or NaN entry")
     wrt, keep = tuple(wrt), tuple(keep)
     missing = [p for p in keep if p not in wrt]
     if missing or not keep:

@@ -121,7 +121,9 @@ def distance_error(
         if a.shape[-2:] != (2, 2) or not np.all(np.isfinite(a)):
             raise ValueError(f"fim must be finite (..., 2, 2) Fisher blocks over (d_L, v); shape {a.shape}")
         off = np.abs(a[..., 0, 1] - a[..., 1, 0])
-        if np.any(off > 1e-8 * np.sqrt(np.abs(a[..., 0, 0] * a[..., 1, 1])) + 1e-300):
+        # sqrt|a| sqrt|d|, not sqrt|a d|: no overflow for entries up to float64's largest.
+        scale = np.sqrt(np.abs(a[..., 0, 0])) * np.sqrt(np.abs(a[..., 1, 1]))
+        if np.any(off > 1e-8 * scale + 1e-300):
             raise ValueError("fim must be symmetric (Fisher blocks over (d_L, v)); F_dv != F_vd")
     if method == "exact":
         return exact_error_from_fisher(
