@@ -224,3 +224,36 @@ def test_any_nuisance_block_gives_a_finite_marginal_or_one_error(rows):
         return  # beyond the products' range (above)
     m = js.marginal_fisher(f, ("a", "b", "dl", "v"), keep=("dl", "v"))
     assert np.all(np.isfinite(np.asarray(m.fim)))
+
+
+extreme_events = st.lists(
+    st.tuples(
+        st.one_of(st.floats(1e-6, 1e6), st.sampled_from([1e-6, 1e6])),  # detector-frame M_c [Msun], MC_RANGE
+        st.one_of(st.floats(1e-6, 0.25), st.sampled_from([1e-6, 0.25])),  # eta to its ends
+        st.one_of(st.floats(1e-3, 1e8), st.sampled_from([1e-3, 1e8, 1e300])),  # d_L [Mpc]
+        st.sampled_from([-1.0, 0.0, 1.0, 0.999999999]),  # v at its boundaries
+    ),
+    min_size=1,
+    max_size=8,
+)  # fmt: skip
+
+
+@SETTINGS
+@given(extreme_events)
+def test_extreme_sources_are_finite_or_silent(rows):
+    # Beyond the physical range a user might still build: chirp masses over all of
+    # MC_RANGE (1e-6 to 1e6 Msun; outside it, one clear error), eta from 1e-6, distances
+    # from 1 kpc to 1e300 Mpc, v at its ends. A source whose signal lies outside every
+    # band (too heavy: 2 f_LSO below f_lower) or is too far has SNR 0; nothing is NaN, and
+    # the Fisher matrix is finite.
+    mc, eta, dl, v = (np.array(c, dtype=float) for c in zip(*rows, strict=True))
+    ev = js.SourceParams(mc=mc, eta=eta, dl=dl, theta=1.0, phi=2.0, psi=0.5, v=v, tc=0.0)
+    rho = np.asarray(js.snr(ev, NET))
+    assert np.all(np.isfinite(rho)) and np.all(rho >= 0)
+    fim = np.asarray(js.fisher_matrix(ev, NET, ("dl", "v")))
+    assert np.all(np.isfinite(fim))
+    err = js.distance_error(fim, dl, np.clip(v, 0.0, 1.0), js.FaceOnPrior(0.05))
+    assert not np.any(np.isnan(np.asarray(err.sigma)))
+    # A chirp mass outside MC_RANGE (the smallest float, found by this test) is refused.
+    with pytest.raises(ValueError, match="mc"):
+        js.snr(js.SourceParams(mc=5e-324, eta=0.25, dl=1.0, theta=1.0, phi=2.0, psi=0.5, v=1.0), NET)

@@ -31,6 +31,12 @@ from jaxsiren.gw.detectors import Detector, antenna_pattern, position, source_di
 PARAMETER_NAMES = ("tc", "phic", "mc", "eta", "theta", "phi", "psi", "v", "dl")
 
 
+MC_RANGE = (1e-6, 1e6)
+"""Chirp masses a `SourceParams` accepts [Msun] (our bound): beyond them the waveform's
+times and frequencies (~ M_c^(-5/3), 1/M) overflow float64, and no source of a ground-based
+detector's band lies near either end (1e6 Msun merges below 0.01 Hz)."""
+
+
 class SourceParams(eqx.Module):
     """Parameters of one event or a batch (every field an array of the same shape)."""
 
@@ -64,7 +70,7 @@ class SourceParams(eqx.Module):
         Only concrete arrays are checked; call this eagerly before jitted code, which
         would otherwise turn a bad input into NaN.
         """
-        check_range("mc [Msun]", self.mc, 0.0, jnp.inf, lo_open=True, hi_open=True)
+        check_range("mc [Msun]", self.mc, *MC_RANGE)
         check_range("eta", self.eta, 0.0, 0.25, lo_open=True)
         check_range("dl [Mpc]", self.dl, 0.0, jnp.inf, lo_open=True, hi_open=True)
         check_range("v = cos(iota)", self.v, -1.0, 1.0)
