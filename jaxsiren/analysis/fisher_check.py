@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsiren._checks import require_x64
+from jaxsiren.analysis.inference import _blackjax, nuts_chains
 from jaxsiren.gw.fisher import ALL_PARAMETERS, fisher_matrix, marginal_fisher, parameter_values
 from jaxsiren.gw.likelihood import N_BINS, heterodyne, log_likelihood
 from jaxsiren.gw.network import Network, snr
@@ -83,11 +84,15 @@ def _log_posterior(z, ev0, net, het, x0, back, prior, dprior, v0):
     return jnp.where(inside, log_l + log_p + log_jac, -jnp.inf)
 
 
-def _whitening(ev0, net):
+def _whitening(ev0, full):
     """(x0, B): the truth in `SAMPLED` and B with x = x0 + B z whitening the Fisher matrix
-    plus the priors' curvature (psi, phi_c: their box's width; iota: 0.3 rad)."""
+    `full` (over `ALL_PARAMETERS`; carried to iota by dv/diota = -sin(iota), the position
+    of v in both orders) plus the priors' curvature (psi, phi_c: their window's width;
+    iota: 0.3 rad)."""
     x0 = parameter_values(ev0, SAMPLED)
-    fim = np.asarray(fisher_matrix(ev0, net, SAMPLED))
+    jac = np.ones(len(SAMPLED))
+    jac[SAMPLED.index("iota")] = -np.sin(float(x0[SAMPLED.index("iota")]))
+    fim = np.asarray(full) * np.outer(jac, jac)
     reg = np.diag(1e-10 * np.diag(fim))
     for name, width in (("psi", PSI_HALF_WIDTH), ("phic", PHIC_HALF_WIDTH), ("iota", 0.3)):
         i = SAMPLED.index(name)
@@ -114,14 +119,12 @@ def check_event(
     prior = FlatPrior() if prior is None else prior
     dprior = DistancePrior.flat() if distance_prior is None else distance_prior
     het = _heterodyne(ev0, net, int(n_bins))
-    x0, back = _whitening(ev0, net)
+    full = fisher_matrix(ev0, net, ALL_PARAMETERS)
+    x0, back = _whitening(ev0, full)
     data = (ev0, net, het, x0, back, prior, dprior, jnp.asarray(ev0.v, dtype=float))
-    keys = jax.random.split(key, n_chains)
-    out = [_run_chain(k, data, int(n_warmup), int(n_samples)) for k in keys]
-    samples, divergent = jnp.stack([o[0] for o in out]), jnp.stack([o[1] for o in out])
+    samples, divergent = _sample(key, data, int(n_chains), int(n_warmup), int(n_samples))
     dl = x0[8] + samples @ back[8]
     rhat = float(_blackjax().rhat(dl, chain_axis=0, sample_axis=1))
-    full = fisher_matrix(ev0, net, ALL_PARAMETERS)
     block = marginal_fisher(full, ALL_PARAMETERS, ("dl", "v")).fim
     fisher = distance_error(block, ev0.dl, ev0.v, prior)
     exact = distance_error(block, ev0.dl, ev0.v, prior, "exact", distance_prior=dprior)
@@ -139,36 +142,19 @@ def check_event(
     )
 
 
-def _blackjax():
-    import blackjax
-
-    return blackjax
-
-
 _heterodyne = jax.jit(heterodyne, static_argnums=(2,))
 
 
-@functools.partial(jax.jit, static_argnums=(2, 3))
-def _run_chain(key, data, n_warmup: int, n_samples: int):
-    """(positions (n_samples, 9), divergent flags) of one NUTS chain from near z = 0: one
-    program per network and prior kind, the event's data its input."""
-    blackjax = _blackjax()
-
-    def logdensity(z):
-        return _log_posterior(z, *data)
-
-    warmup = blackjax.window_adaptation(blackjax.nuts, logdensity, is_mass_matrix_diagonal=True)
-    k_start, k_warm, k_samp = jax.random.split(key, 3)
-    start = 0.1 * jax.random.normal(k_start, (len(SAMPLED),))
-    (state, params), _ = warmup.run(k_warm, start, num_steps=n_warmup)
-    nuts = blackjax.nuts(logdensity, **params)
-
-    def step(st, kk):
-        st, info = nuts.step(kk, st)
-        return st, (st.position, info.is_divergent)
-
-    _, (pos, div) = jax.lax.scan(step, state, jax.random.split(k_samp, n_samples))
-    return pos, div
+@functools.partial(jax.jit, static_argnums=(2, 3, 4))
+def _sample(key, data, n_chains: int, n_warmup: int, n_samples: int):
+    """NUTS chains (diagonal mass matrix) from near z = 0, one after another: one program
+    per network and prior kind, the event's data its input."""
+    keys = jax.vmap(lambda k: jax.random.split(k, 3))(jax.random.split(key, n_chains))
+    starts = 0.1 * jax.vmap(lambda k: jax.random.normal(k, (len(SAMPLED),)))(keys[:, 0])
+    return nuts_chains(
+        lambda z: _log_posterior(z, *data), keys[:, 1], keys[:, 2], starts, n_warmup, n_samples,
+        dense_mass=False, vectorized=False,
+    )  # fmt: skip
 
 
 __all__ = ["SAMPLED", "FisherCheck", "check_event"]

@@ -279,6 +279,35 @@ def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma):
     return jnp.where(inside, -0.5 * jnp.sum(r**2), -jnp.inf)
 
 
+def nuts_chains(logdensity, warm_keys, sample_keys, starts, n_warmup, n_samples, *, dense_mass, vectorized):
+    """(positions (n_chains, n_samples, k), divergent flags) of NUTS chains: blackjax's
+    window adaptation (`n_warmup` steps, a dense or diagonal mass matrix) from `starts`,
+    then `n_samples` draws; one key of each of `warm_keys` and `sample_keys` per chain.
+    `vectorized`: the chains as one vmap (lock-step), else one after another (lax.map)."""
+    blackjax = _blackjax()
+    warmup = blackjax.window_adaptation(
+        blackjax.nuts,
+        logdensity,
+        is_mass_matrix_diagonal=not dense_mass,
+        adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn(),
+    )
+
+    def run_chain(k_warm, k_samp, start):
+        (state, params), _ = warmup.run(k_warm, start, num_steps=n_warmup)
+        nuts = blackjax.nuts(logdensity, **params)
+
+        def step(st, kk):
+            st, info = nuts.step(kk, st)
+            return st, (st.position, info.is_divergent)
+
+        _, (pos, div) = jax.lax.scan(step, state, jax.random.split(k_samp, n_samples))
+        return pos, div
+
+    if vectorized:
+        return jax.vmap(run_chain)(warm_keys, sample_keys, starts)
+    return jax.lax.map(lambda a: run_chain(*a), (warm_keys, sample_keys, starts))
+
+
 @jit  # with the CPU options: 2.9 -> 2.1 s to compile, 0.80 -> 0.58 s to run (fast run's sizes)
 def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_warmup, n_samples, vectorized):
     import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
@@ -290,34 +319,20 @@ def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_war
     solver = optx.BFGS(rtol=1e-10, atol=1e-10)
     sol = optx.minimise(lambda x, _: -logdensity(x), solver, x0, max_steps=500, throw=False)
     x_map = jnp.where(jnp.isfinite(logdensity(sol.value)), sol.value, x0)
-    blackjax = _blackjax()
-    warmup = blackjax.window_adaptation(
-        blackjax.nuts,
-        logdensity,
-        is_mass_matrix_diagonal=False,
-        adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn(),
-    )
-
-    def run_chain(k, start):
-        k_warm, k_samp = jax.random.split(k)
-        (state, params), _ = warmup.run(k_warm, start, num_steps=n_warmup)
-        nuts = blackjax.nuts(logdensity, **params)
-
-        def step(st, kk):
-            st, info = nuts.step(kk, st)
-            return st, (st.position, info.is_divergent)
-
-        _, (pos, div) = jax.lax.scan(step, state, jax.random.split(k_samp, n_samples))
-        return pos, div
-
     k_init, k_chains = jax.random.split(key)
     # Starts spread around the maximum posterior by 1e-3 of each value.
     starts = x_map * (1.0 + 1e-3 * jax.random.normal(k_init, (n_chains, x0.shape[0])))
-    keys = jax.random.split(k_chains, n_chains)
-    if vectorized:
-        pos, div = jax.vmap(run_chain)(keys, starts)
-    else:
-        pos, div = jax.lax.map(lambda a: run_chain(*a), (keys, starts))
+    keys = jax.vmap(jax.random.split)(jax.random.split(k_chains, n_chains))
+    pos, div = nuts_chains(
+        logdensity,
+        keys[:, 0],
+        keys[:, 1],
+        starts,
+        n_warmup,
+        n_samples,
+        dense_mass=True,
+        vectorized=vectorized,
+    )
     return pos, div, x_map
 
 
