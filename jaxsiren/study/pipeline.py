@@ -34,7 +34,7 @@ from jaxsiren.gw.network import network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.catalog import Catalog, simulate_catalog
 from jaxsiren.sirens.distance_errors import FISHER_TOLERANCE, UNINFORMATIVE, distance_error, fisher_validity
-from jaxsiren.sirens.error_budget import lensing_error
+from jaxsiren.sirens.error_budget import lensing_error, total_error
 from jaxsiren.sirens.exact_posterior import DistancePrior
 from jaxsiren.sirens.population import redshift_table
 from jaxsiren.sirens.priors import FaceOnPrior, FlatPrior
@@ -327,12 +327,12 @@ counterpart, and all seven marginalised."""
 Z_BINS = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0)
 
 
-def exact_check(cat: Catalog, cfg: Configuration, fim=None, sigma_fisher=None) -> dict:
-    """The catalog's d_L errors against the exact posterior of the same (d_L, v) blocks
-    (`fim`, default the catalog's own; `sigma_fisher` their errors by `cfg.method`): the
-    ratio's quantiles, the events beyond `FISHER_TOLERANCE`, and sigma(H0)/H0 rerun with
-    the exact errors (the rest of the budget unchanged), the events at sigma_dL/d_L >=
-    `UNINFORMATIVE` left out and counted. The d_L prior: comoving volume of `cfg`."""
+def exact_check(cat: Catalog, cfg: Configuration, fim=None) -> dict:
+    """The d_L errors of `cfg.method` against the exact posterior of the same (d_L, v)
+    blocks (`fim`, default the catalog's own): the ratio's quantiles, the events beyond
+    `FISHER_TOLERANCE`, and sigma(H0)/H0 rerun with the exact errors (the rest of the
+    budget unchanged), the events at sigma_dL/d_L >= `UNINFORMATIVE` left out and
+    counted. The d_L prior: comoving volume of `cfg`."""
     cosmo = cosmology_of(cfg)
     analysis = priors_of(cfg)[0]
     fim = cat.fisher if fim is None else fim
@@ -340,7 +340,7 @@ def exact_check(cat: Catalog, cfg: Configuration, fim=None, sigma_fisher=None) -
     ratio, exact = (np.asarray(x) for x in fisher_validity(fim, cat.dl, cat.v, analysis, dprior, cfg.method))
     rel = exact / cat.dl
     use = rel < UNINFORMATIVE
-    sigma = np.sqrt(exact**2 + cat.sigma_lens**2 + cat.sigma_pv**2 + cat.sigma_redshift**2)[use]
+    sigma = np.asarray(total_error(exact, cat.sigma_lens, cat.sigma_pv, cat.sigma_redshift))[use]
     s = np.asarray(fisher_sigmas(cosmo, cat.z[use], sigma)) if use.sum() >= 2 else np.full(2, np.inf)
     return {
         "ratio_quantiles": {f"{q:g}": float(np.quantile(ratio, q)) for q in (0.05, 0.5, 0.95)},
@@ -368,7 +368,7 @@ def marginalised_comparison(cat: Catalog, cfg: Configuration, exact: bool = True
             m = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance)
             fim, flagged = m.fim, int(np.sum(np.asarray(m.ill_conditioned)))
         err = np.asarray(distance_error(fim, ev.dl, ev.v, analysis, cfg.method).sigma)
-        sigma = np.sqrt(err**2 + cat.sigma_lens**2 + cat.sigma_pv**2 + cat.sigma_redshift**2)
+        sigma = np.asarray(total_error(err, cat.sigma_lens, cat.sigma_pv, cat.sigma_redshift))
         s = np.asarray(fisher_sigmas(cosmo, cat.z, sigma))
         rel = err / cat.dl
         bins = np.digitize(cat.z, Z_BINS) - 1
