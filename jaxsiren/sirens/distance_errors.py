@@ -30,7 +30,7 @@ from jaxsiren._checks import is_concrete
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.sirens.exact_posterior import exact_error_from_fisher
-from jaxsiren.sirens.priors import _WINDOW_SIGMAS, N_POSTERIOR_NODES, V_RANGE, DistanceError, FlatPrior, Prior
+from jaxsiren.sirens.priors import N_POSTERIOR_NODES, V_RANGE, WINDOW_SIGMAS, DistanceError, FlatPrior, Prior
 
 
 def _blocks(fim):
@@ -57,7 +57,7 @@ def _v_moments_closed_form(kappa, v0, prior_mean, prior_prec, lo, hi):
 
 def _v_moments_quadrature(kappa, v0, prior, lo, hi, n_nodes):
     # Window: where the likelihood and the prior overlap, inside [lo, hi]; in iota.
-    width_l = _WINDOW_SIGMAS / jnp.sqrt(jnp.maximum(kappa, 1e-300))
+    width_l = WINDOW_SIGMAS / jnp.sqrt(jnp.maximum(kappa, 1e-300))
     p_lo, p_hi = prior.support_v(v0)
     w_lo = jnp.clip(jnp.maximum(v0 - width_l, p_lo), lo, hi)
     w_hi = jnp.clip(jnp.minimum(v0 + width_l, p_hi), lo, hi)

@@ -46,12 +46,13 @@ from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chun
 from jaxsiren._compile import jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.cosmology import Cosmology, luminosity_distance
-from jaxsiren.sirens.priors import V_RANGE, DistanceError, FlatPrior, Prior
+from jaxsiren.sirens.priors import V_RANGE, WINDOW_SIGMAS, DistanceError, FlatPrior, Prior
 
 N_IOTA, N_U, N_NOISE = 96, 64, 5
 """Gauss-Legendre nodes in iota and in u per event, Gauss-Hermite nodes per noise axis."""
-V_WINDOW, U_WINDOW = 12.0, 10.0
-"""Half-widths of the windows in iota (Fisher widths in v) and in u (Gaussian widths)."""
+U_WINDOW = 10.0
+"""Half-width of the window in u, in widths of the Gaussian in u (the window in v is the
+priors' `WINDOW_SIGMAS` Fisher widths)."""
 _LOG_ZERO = -1e30
 """ln of a density that is zero (outside a prior's support): finite, so no NaN."""
 
@@ -130,7 +131,7 @@ def _moments(gram, dl0, v0, y_hat, prior: Prior, dprior: DistancePrior, lo, hi, 
     ju, jv = (1.0 + v0**2, 2.0 * v0), (2.0 * v0, 2.0)
     f_uu, f_uv, f_vv = quad(*ju, *ju), quad(*ju, *jv), quad(*jv, *jv)
     kappa = jnp.maximum(f_vv - f_uv**2 / jnp.maximum(f_uu, 1e-300), 1e-300)
-    width = V_WINDOW / jnp.sqrt(kappa)
+    width = WINDOW_SIGMAS / jnp.sqrt(kappa)
     p_lo, p_hi = prior.support_v(v0)
     w_lo = jnp.clip(jnp.maximum(v0 - width, p_lo), lo, hi)
     w_hi = jnp.clip(jnp.minimum(v0 + width, p_hi), lo, hi)

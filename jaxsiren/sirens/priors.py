@@ -19,7 +19,7 @@ V_RANGE = (0.0, 1.0)
 # Gauss-Legendre nodes in iota over the window where likelihood and prior overlap.
 N_POSTERIOR_NODES = 96
 # Half-width of the windows, in standard deviations of each factor.
-_WINDOW_SIGMAS = 12.0
+WINDOW_SIGMAS = 12.0
 
 
 class Prior(eqx.Module):
@@ -65,7 +65,7 @@ class _GaussianV(Prior):
 
     def support_v(self, v_true):
         m = self.mean(v_true)
-        return m - _WINDOW_SIGMAS * self.sigma_v, m + _WINDOW_SIGMAS * self.sigma_v
+        return m - WINDOW_SIGMAS * self.sigma_v, m + WINDOW_SIGMAS * self.sigma_v
 
     @jit_when_concrete
     def v_from_deviate(self, xi):
@@ -108,7 +108,7 @@ class JetPrior(Prior):
         return -0.5 * (iota / self.sigma_iota) ** 2
 
     def support_v(self, v_true):
-        return jnp.cos(jnp.minimum(_WINDOW_SIGMAS * self.sigma_iota, jnp.pi)), 1.0
+        return jnp.cos(jnp.minimum(WINDOW_SIGMAS * self.sigma_iota, jnp.pi)), 1.0
 
     @jit_when_concrete
     def v_from_deviate(self, xi):
