@@ -7,8 +7,9 @@ inversions, catalogs) raise with the one line to add:
 Layout, in the order data flows (each imports only from those before it; the
 import-linter contracts in pyproject.toml hold this): `constants`; `cosmology` and
 `gw` (noise, detectors, waveform, network, Fisher); `sirens` (priors, counterparts,
-populations, catalogs, streams); `analysis` (inference, GP, joint rates); `study`
-(configurations, design, the paper's pipeline and report); `cli` (the command).
+populations, catalogs, streams); `analysis` (inference, GP, the GRB sky and the jets
+calibrated on it, joint rates); `study` (configurations, design, the paper's pipeline and
+report); `cli` (the command).
 Private helpers: `_checks`, `_chunks` (batching and sharding), `_compile`, `_io`,
 `_quadrature`.
 
@@ -21,8 +22,10 @@ README's ten-line cold start.
 import importlib
 
 _PUBLIC = {
+    "jaxsiren.analysis.calibration": ("Calibration", "calibrate"),
     "jaxsiren.analysis.fisher_check": ("FisherCheck", "check_event"),
     "jaxsiren.analysis.gp": ("fit_gp", "hubble_from_distances", "reconstruct"),
+    "jaxsiren.analysis.grb_sky": ("grb_sky_rate",),
     "jaxsiren.analysis.inference": ("cosmology_fisher", "fisher_sigmas", "sample_posterior"),
     "jaxsiren.analysis.rates": ("GWSelection", "JointRates", "gw_selection", "joint_rates"),
     "jaxsiren.cosmology": (

@@ -21,6 +21,7 @@ process 0 prints and writes files.
 import argparse
 import contextlib
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -455,10 +456,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--instrument", default="Fermi-GBM", help="Fermi-GBM, Swift-BAT, SVOM-ECLAIRs, THESEUS-XGIS"
     )
     ra.add_argument(
-        "--jet", default="power-law-salafia2023", help="power-law-salafia2023 or gaussian-gw170817"
+        "--jet",
+        help="power-law-salafia2023 (default) or gaussian-gw170817; with --calibrate: default both",
     )
     ra.add_argument("--snr-threshold", type=float, help="network SNR threshold (default: the network's)")
-    ra.add_argument("--local-rate", type=float, default=300.0, help="local BNS rate [Gpc^-3 yr^-1]")
+    ra.add_argument(
+        "--local-rate", type=float, help="local BNS rate [Gpc^-3 yr^-1] (default: the jet's calibrated one)"
+    )
+    ra.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="fit the jet (--jet, or every family) and R0 to GRB 170817A and the GBM and BAT burst rates",
+    )
+    ra.add_argument(
+        "--bns-fraction", type=float, default=0.8, help="with --calibrate: fraction of short GRBs from BNS"
+    )
     ra.add_argument("--n-sources", type=int, default=16384)
     ra.add_argument("--seed", type=int, default=0)
     ra.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -468,12 +480,50 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def cmd_calibrate(args, say):
+    from jaxsiren.analysis.calibration import FAMILIES, calibrate
+
+    names = [args.jet] if args.jet else sorted(FAMILIES)
+    results = [calibrate(n, bns_fraction=args.bns_fraction) for n in names]
+    if args.json:
+        print(json.dumps([c.to_dict() for c in results], indent=1))
+    else:
+        for cal in results:
+            for line in calibration_lines(cal):
+                say(line)
+    bad = [c for c in results if c.problems]
+    if bad:
+        raise ValueError("; ".join(f"calibration of {c.family!r} cannot meet its targets: " +
+                                   ", ".join(c.problems) for c in bad))  # fmt: skip
+
+
+def calibration_lines(cal) -> list[str]:
+    """A calibration in words: parameters with errors, model against observed, checks."""
+    out = [f"{cal.family}: R0 = {cal.local_rate:.4g} Gpc^-3/yr, chi2 = {cal.chi2:.2f} for {cal.dof} dof "
+           f"(p = {cal.p_value:.2f})"]  # fmt: skip
+    for name, value in cal.values.items():
+        err = cal.errors[name]
+        if name.startswith("ln_"):
+            out.append(f"  {name[3:]:>14} = {math.exp(value):.4g} (x/÷ {math.exp(err):.3f})")
+        else:
+            out.append(f"  {name:>14} = {value:.4g} +- {err:.2g}")
+    for r in cal.table:
+        model = f"model {r['model']:.4g} (x/÷ {r['model_error_factor']:.2f})"
+        out.append(f"  {r['name']:<28} observed {r['observed']:.4g}, target {r['target']:.4g}, "
+                   f"{model}, pull {r['pull']:+.2f}")  # fmt: skip
+    out += [f"  [{'ok' if ok else 'FAILED'}] {k}" for k, ok in cal.checks.items()]
+    return out
+
+
 def cmd_rates(args, say):
     from jaxsiren.study.assemble import joint_rates_of
     from jaxsiren.study.config import Configuration
 
+    if args.calibrate:
+        return cmd_calibrate(args, say)
     cfg = Configuration(
-        "rates", network=args.network, snr_threshold=args.snr_threshold, jet=args.jet,
+        "rates", network=args.network, snr_threshold=args.snr_threshold,
+        jet=args.jet or "power-law-salafia2023",
         instrument=args.instrument, prior="implied", local_rate=args.local_rate, seed=args.seed,
     )  # fmt: skip
     if args.n_sources < 100:

@@ -21,7 +21,9 @@ XGIS = counterpart.instrument("THESEUS-XGIS")
 
 def test_config_names_match_the_library():
     assert config.JETS == tuple(counterpart.JETS)
+    assert config.JET_LOCAL_RATES == counterpart.JET_LOCAL_RATES
     assert config.INSTRUMENTS == tuple(counterpart.INSTRUMENTS)
+    assert config.DEFAULT_LOCAL_RATE == rates.DEFAULT_LOCAL_RATE
 
 
 def test_profiles():
@@ -30,11 +32,9 @@ def test_profiles():
     # Power law: 1 inside the core, continuous at its edge, (theta/theta_c)^-alpha outside.
     assert float(counterpart.profile(p, 0.5 * p.theta_c)) == 1.0
     assert float(counterpart.profile(p, p.theta_c * (1 + 1e-12))) == pytest.approx(1.0, abs=1e-10)
-    assert float(counterpart.profile(p, 3 * p.theta_c)) == pytest.approx(3.0**-4.7, rel=1e-13)
-    # The GW170817 calibration: L(20 deg) is GRB 170817A's luminosity, E_p(20 deg) its 185 keV.
-    ell = float(counterpart.profile(g, math.radians(20.0)))
-    assert g.l_core * ell == pytest.approx(1.6e47, rel=1e-12)
-    assert g.e_peak_kev * ell**g.e_peak_slope == pytest.approx(185.0, rel=1e-12)
+    assert float(counterpart.profile(p, 3 * p.theta_c)) == pytest.approx(3.0**-p.alpha_l, rel=1e-13)
+    # Gaussian: exp(-x^2/2) in x = theta/theta_c.
+    assert float(counterpart.profile(g, 2 * g.theta_c)) == pytest.approx(math.exp(-2.0), rel=1e-13)
     assert float(counterpart.viewing_angle(-0.5)) == pytest.approx(math.acos(0.5))  # face-off folded
 
 
@@ -63,15 +63,15 @@ def test_detection_probability_limits_and_gradients():
     z, dl = 0.3, float(js.luminosity_distance(js.FlatLambdaCDM(67.8, 0.308), 0.3))
     v = np.cos(np.radians([0.0, 3.0, 6.0, 9.0, 12.0, 40.0, 90.0]))
     log_flux = np.log(g.l_core) + np.asarray(counterpart.log_peak_flux_per_core_luminosity(g, GBM, z, dl, v))
-    hard = np.asarray(log_flux > np.log(GBM.threshold), float)
+    hard = np.asarray(log_flux > np.log(GBM.threshold_64ms), float)
     assert 0 < hard.sum() < hard.size  # both sides of the cut are tested
     # tau -> 0 is the hard cut, wherever the flux is not within 1e-3 (in ln) of threshold.
-    far = np.abs(log_flux - np.log(GBM.threshold)) > 1e-3
+    far = np.abs(log_flux - np.log(GBM.threshold_64ms)) > 1e-3
     soft = counterpart.detection_probability(g, GBM, z, dl, v, tau=1e-6, in_view=False)
     np.testing.assert_array_equal(np.asarray(soft)[far], hard[far])
     # A luminosity function: P(L_c > L_needed) = min(1, (L_needed / L_*)^(1 - A)).
-    need = GBM.threshold / np.asarray(counterpart.peak_flux_per_core_luminosity(p, GBM, z, dl, v))
-    expect = np.minimum(1.0, (need / p.l_core) ** (1 - 3.2)) * GBM.efficiency
+    need = GBM.threshold_64ms / np.asarray(counterpart.peak_flux_per_core_luminosity(p, GBM, z, dl, v))
+    expect = np.minimum(1.0, (need / p.l_core) ** (1 - p.lf_slope)) * GBM.efficiency
     got = counterpart.detection_probability(p, GBM, z, dl, v)
     np.testing.assert_allclose(np.asarray(got), expect, rtol=1e-12)
 

@@ -36,6 +36,8 @@ MPC_CM = 3.0856775814913673e24
 BOLOMETRIC_KEV = (1.0, 1.0e4)
 """Rest-frame band [keV] in which jet luminosities are quoted (1 keV - 10 MeV)."""
 _N_ENERGY_NODES = 48
+TRIGGER_TIMESCALE_S = 0.064
+"""Timescale [s] of the jets' peak luminosities and of a short burst's trigger (`Instrument`)."""
 
 
 class Jet(eqx.Module):
@@ -72,6 +74,8 @@ class Jet(eqx.Module):
         if self.lf_slope is not None:
             check_range("lf_slope", self.lf_slope, 1.0, jnp.inf, lo_open=True, hi_open=True)
         check_range("e_peak_kev [keV]", self.e_peak_kev, 0.0, jnp.inf, lo_open=True, hi_open=True)
+        # E_p softens off axis (slope >= 0); 2 is far past any published E_p-L slope (~0.4-0.6).
+        check_range("e_peak_slope", self.e_peak_slope, 0.0, 2.0)
         check_range("alpha_spec", self.alpha_spec, -2.0, 1.0, lo_open=True)
 
 
@@ -104,22 +108,36 @@ def profile(jet: Jet, theta_v: Float[ArrayLike, "*n"]) -> Float[Array, "*n"]:
 
 
 class Instrument(eqx.Module):
-    """A gamma-ray monitor: trigger band, peak-flux threshold, sky fraction and duty cycle.
+    """A gamma-ray monitor: trigger band, threshold and timescale, field of view, duty cycle,
+    its own localisation and the X-ray follow-up that refines it.
 
     All fields are static (structure, not knobs): an instrument in a `Design` is part of
     the compiled program, and `jax.grad` over a design sees no leaves here.
+
+    Trigger timescale. Jet luminosities here are peak luminosities on 64 ms, the timescale
+    on which short bursts are usually found (GRB 170817A's L_iso is its 64 ms peak,
+    Goldstein et al. 2017). A threshold quoted on another window dt is brought to 64 ms by
+    the background-limited law F_th ~ dt^(-1/2) (signal ~ dt, noise ~ sqrt(dt)): our
+    assumption, exact for a burst whose peak lasts longer than both windows
+    (`threshold_64ms`).
     """
 
     name: str = eqx.field(static=True)
     band_kev: tuple[float, float] = eqx.field(static=True)
     threshold: float = eqx.field(static=True)
-    """Peak-flux threshold: ph cm^-2 s^-1 (`flux` "photon") or erg cm^-2 s^-1 ("energy")."""
+    """Peak-flux threshold on `timescale_s`: ph cm^-2 s^-1 (`flux` "photon") or erg cm^-2 s^-1 ("energy")."""
     flux: str = eqx.field(static=True)
     sky_fraction: float = eqx.field(static=True)
     """Field of view / 4 pi."""
     duty_cycle: float = eqx.field(static=True)
     source: str = eqx.field(static=True)
     """Where each number comes from ([A] abstract, [C] code, assumption), as in the research note."""
+    timescale_s: float = eqx.field(static=True, default=TRIGGER_TIMESCALE_S)
+    """Accumulation window [s] on which `threshold` is quoted, in (0, 10]."""
+    localisation_deg2: float = eqx.field(static=True, default=float("inf"))
+    """Area [deg^2] of the instrument's own 90% localisation of a short burst (inf: none)."""
+    xray_followup: float = eqx.field(static=True, default=0.0)
+    """Probability that the mission's X-ray telescope localises the afterglow to arcseconds."""
 
     def __check_init__(self):
         lo, hi = self.band_kev
@@ -127,38 +145,70 @@ class Instrument(eqx.Module):
             raise ValueError(f"band_kev must be (E1, E2) with 0 < E1 < E2 [keV], got {self.band_kev}")
         if self.flux not in ("photon", "energy"):
             raise ValueError(f"flux must be 'photon' or 'energy', got {self.flux!r}")
-        if not self.threshold > 0:
-            raise ValueError(f"threshold must be > 0, got {self.threshold}")
+        if not (self.threshold > 0 and math.isfinite(self.threshold)):
+            raise ValueError(f"threshold must be finite and > 0, got {self.threshold}")
         for field in ("sky_fraction", "duty_cycle"):
             if not 0 < getattr(self, field) <= 1:
                 raise ValueError(f"{field} must be in (0, 1], got {getattr(self, field)}")
+        if not 0 < self.timescale_s <= 10:
+            raise ValueError(f"timescale_s must be in (0, 10] [s], got {self.timescale_s}")
+        if not self.localisation_deg2 > 0:
+            raise ValueError(
+                f"localisation_deg2 must be > 0 [deg^2] (inf: none), got {self.localisation_deg2}"
+            )
+        if not 0 <= self.xray_followup <= 1:
+            raise ValueError(f"xray_followup must be in [0, 1], got {self.xray_followup}")
 
     @property
     def efficiency(self) -> float:
         """Sky fraction times duty cycle: the chance a burst falls in view while observing."""
         return self.sky_fraction * self.duty_cycle
 
+    @property
+    def threshold_64ms(self) -> float:
+        """`threshold` brought to the jets' 64 ms peak fluxes (class docstring)."""
+        return self.threshold * math.sqrt(self.timescale_s / TRIGGER_TIMESCALE_S)
+
+
+def _circle_deg2(radius_deg: float) -> float:
+    return math.pi * radius_deg**2
+
 
 INSTRUMENTS = {
     "Fermi-GBM": Instrument(
-        "Fermi-GBM", (50.0, 300.0), 0.7, "photon", 0.70, 0.85,
-        "0.7 ph/cm2/s in 50-300 keV, 1 s peak: Meegan et al. 2009 [A]; 8.8 sr unocculted sky "
-        "(gcn.nasa.gov) [A]; duty cycle 0.85 for SAA passages: our assumption (no number found)",
+        "Fermi-GBM", (10.0, 1000.0), 2.28, "photon", 0.70, 0.85,
+        "2.28 ph/cm2/s in 10-1000 keV on 64 ms: GWToolbox HE_detectors.py [C] (short bursts "
+        "trigger on 16 ms-8 s windows, Meegan et al. 2009, ApJ 702, 791 [A]); 8.8 sr "
+        "unocculted sky (gcn.nasa.gov) [A]; duty cycle 0.85 for SAA passages: our assumption "
+        "(no number found); 90% localisation: a 5 deg statistical radius (our assumption for "
+        "a short burst) and the 3.7 deg systematic of Connaughton et al. 2015 (ApJS 216, 32) "
+        "in quadrature, a 2-d Gaussian's 90% circle; no X-ray telescope",
+        timescale_s=0.064, localisation_deg2=_circle_deg2(2.146 * math.hypot(5.0, 3.7)),
     ),
     "Swift-BAT": Instrument(
         "Swift-BAT", (15.0, 150.0), 1.5, "photon", 0.11, 0.90,
-        "15-150 keV: Barthelmy et al. 2005 [A]; 1.5 ph/cm2/s (short-burst trigger): GWToolbox "
-        "HE_detectors.py [C]; 1.4 sr half-coded [A]; duty cycle 0.90: our assumption",
+        "15-150 keV: Barthelmy et al. 2005 (SSRv 120, 143) [A]; 1.5 ph/cm2/s on 20 ms "
+        "(short-burst trigger): GWToolbox HE_detectors.py [C]; 1.4 sr half-coded [A]; duty "
+        "cycle 0.90: our assumption; 1-4 arcmin localisation (3 arcmin radius used) [A]; "
+        "XRT localises 60% of Swift short bursts well enough for a host search (Fong et al. "
+        "2022, ApJ 940, 56: 90 of the Swift short GRBs of 2005-2021, ~60%) [A]",
+        timescale_s=0.020, localisation_deg2=_circle_deg2(3.0 / 60.0), xray_followup=0.6,
     ),
     "SVOM-ECLAIRs": Instrument(
         "SVOM-ECLAIRs", (4.0, 250.0), 2.0e-8, "energy", 0.16, 0.90,
-        "4-250 keV and 2e-8 erg/cm2/s: GWToolbox HE_detectors.py [C]; 2 sr [A]; duty cycle "
-        "0.90: our assumption",
+        "4-250 keV and 2e-8 erg/cm2/s: GWToolbox HE_detectors.py [C] (timescale not given: "
+        "64 ms assumed); 2 sr [A]; duty cycle 0.90: our assumption; 12 arcmin ECLAIRs "
+        "localisation, MXT follow-up to < 2 arcmin (CNES) [A]; MXT afterglow fraction 0.6 as "
+        "Swift-XRT's: our assumption",
+        localisation_deg2=_circle_deg2(12.0 / 60.0), xray_followup=0.6,
     ),
     "THESEUS-XGIS": Instrument(
         "THESEUS-XGIS", (2.0, 150.0), 1.0e-8, "energy", 0.16, 0.90,
         "2-150 keV imaging band and 2 sr: Labanti et al. 2021 [A]; threshold 1e-8 erg/cm2/s "
-        "and duty cycle 0.90: our assumptions (no published threshold found)",
+        "on 64 ms and duty cycle 0.90: our assumptions (no published threshold found); "
+        "< 15 arcmin localisation (Mereghetti et al. 2021) [A]; SXI afterglow fraction 0.6 as "
+        "Swift-XRT's: our assumption",
+        localisation_deg2=_circle_deg2(15.0 / 60.0), xray_followup=0.6,
     ),
 }  # fmt: skip
 """Instruments by name; each `source` says which numbers are published and which assumed."""
@@ -172,26 +222,33 @@ GRB170817A_E_PEAK_KEV = 185.0
 """Peak energy of GRB 170817A's main pulse [keV] (Goldstein et al. 2017; z = 0.0098 ignored)."""
 
 
-def _gaussian_170817_jet() -> Jet:
-    # Calibrated on GW170817: theta_c = 4.7 deg (Howell et al. 2019, as quoted by the paper);
-    # L_c so that L(20 deg) is GRB 170817A's L_iso; E_p falls off axis as l^s with s such
-    # that E_p(20 deg) is its 185 keV from 1 MeV on axis (the on-axis 1 MeV: our assumption).
-    theta_c = math.radians(4.7)
-    ln_l = -0.5 * (GW170817_VIEW_DEG / 4.7) ** 2
-    slope = math.log(GRB170817A_E_PEAK_KEV / 1000.0) / ln_l
-    return Jet("gaussian", theta_c, GRB170817A_L_ISO / math.exp(ln_l), e_peak_slope=slope)
-
-
 JETS = {
-    "gaussian-gw170817": _gaussian_170817_jet,
-    # Salafia, Ravasio, Ghirlanda & Mandel 2023 (arXiv:2306.15488) [A]: quasi-universal
-    # power-law jet, theta_c = 2.1 deg, alpha_L = 4.7, p(L_c) ~ L_c^-3.2 above 5e51 erg/s,
-    # E_p ~ L^0.4 (applied here along the profile). E_p on axis 1 MeV: our assumption.
+    # Both calibrated by `jaxsiren rates --calibrate` (`jaxsiren.analysis.calibration`):
+    # GRB 170817A's L_iso and E_p at 20 deg and the short-GRB rates of Fermi-GBM and
+    # Swift-BAT (80% of them from BNS mergers), fitted jointly with R0 (`JET_LOCAL_RATES`)
+    # under each family's published priors. Values rounded to 4 digits; their fit errors
+    # are in REPORT.md and benchmarks/README.md.
+    # Gaussian jet of GW170817: theta_c prior 4.7 +- 1.1 deg (Howell et al. 2019, as the
+    # paper quotes); E_p(theta_v) = E_p,c l^s.
+    "gaussian-gw170817": lambda: Jet("gaussian", 0.07901, 2.777e51, e_peak_kev=1327.0, e_peak_slope=0.2008),
+    # Quasi-universal power-law jet of Salafia, Ravasio, Ghirlanda & Mandel 2023
+    # (arXiv:2306.15488) [A]: priors theta_c = 2.1 deg, alpha_L = 4.7, p(L_c) ~ L_c^-3.2
+    # above 5e51 erg/s, E_p ~ L^0.4 (applied along the profile: our reading).
     "power-law-salafia2023": lambda: Jet(
-        "power_law", math.radians(2.1), 5.0e51, alpha_l=4.7, lf_slope=3.2, e_peak_slope=0.4
+        "power_law",
+        0.03814,
+        5.151e51,
+        alpha_l=4.820,
+        lf_slope=3.192,
+        e_peak_kev=1409.0,
+        e_peak_slope=0.1946,
     ),
 }
 """Jet models by name (functions, so each call gives a fresh pytree)."""
+
+
+JET_LOCAL_RATES = {"gaussian-gw170817": 143.9, "power-law-salafia2023": 214.8}
+"""Local BNS rate R0 [Gpc^-3 yr^-1] each jet preset is calibrated with (`JETS`)."""
 
 
 def jet(name: str) -> Jet:
@@ -307,7 +364,7 @@ def detection_probability(
 def _detection_probability(jet, inst, z, dl_mpc, v, tau, in_view):
     # ln of the core luminosity needed to reach threshold, relative to l_core.
     ln_ratio = (
-        jnp.log(inst.threshold)
+        jnp.log(inst.threshold_64ms)
         - log_peak_flux_per_core_luminosity(jet, inst, z, dl_mpc, v)
         - jnp.log(jet.l_core)
     )
@@ -324,6 +381,7 @@ def _detection_probability(jet, inst, z, dl_mpc, v, tau, in_view):
 __all__ = [
     "INSTRUMENTS",
     "JETS",
+    "JET_LOCAL_RATES",
     "Instrument",
     "Jet",
     "band_fraction",

@@ -103,7 +103,7 @@ def joint_rates_of(
         instrument=pair[1],
         cosmo=cosmology_of(cfg),
         population=population_of(cfg),
-        local_rate=cfg.local_rate,
+        local_rate=cfg.effective_local_rate,
         n_sources=n_sources,
         jet_name=cfg.jet,
         selection=selection,

@@ -19,8 +19,11 @@ SITES = ("ET", "CE-USA", "CE-AUS", "ET-Sardinia", "ET-Meuse-Rhine", "ET-Lusatia"
 CURVES = ("ET-D", "CE2-40-CBO", "ET-10-XYL", "ET-15-XYL", "CE-40", "CE-20", "A+", "A#", "V+", "K+",
           "Voyager-CBO")  # fmt: skip
 SHAPES = ("L", "triangle")
-# jaxsiren.sirens.counterpart.JETS and INSTRUMENTS (kept equal by tests/test_config.py).
+# jaxsiren.sirens.counterpart.JETS, JET_LOCAL_RATES and INSTRUMENTS, and
+# jaxsiren.analysis.rates.DEFAULT_LOCAL_RATE (kept equal by tests/test_config.py).
 JETS = ("gaussian-gw170817", "power-law-salafia2023")
+JET_LOCAL_RATES = {"gaussian-gw170817": 143.9, "power-law-salafia2023": 214.8}
+DEFAULT_LOCAL_RATE = 300.0
 INSTRUMENTS = ("Fermi-GBM", "Swift-BAT", "SVOM-ECLAIRs", "THESEUS-XGIS")
 PRIORS = ("face_on", "measured_v", "jet", "implied")
 FISHERS = ("paper", "marginalised")
@@ -176,8 +179,10 @@ class Configuration:
     too, are drawn isotropically and analysed with the prior the jet implies."""
     instrument: str | None = None
     """A gamma-ray instrument (`INSTRUMENTS`)."""
-    local_rate: float = 300.0
-    """Local BNS merger rate [Gpc^-3 yr^-1] (rates only; Nitz & Dal Canton 2021 fiducial)."""
+    local_rate: float | None = None
+    """Local BNS merger rate [Gpc^-3 yr^-1] (rates and design only). None: the rate the
+    jet preset is calibrated with (`JET_LOCAL_RATES`), or without a jet 300, the Nitz &
+    Dal Canton 2021 fiducial (`effective_local_rate`)."""
     error_budget: dict | None = None
     """The ``[error_budget]`` table (`ERROR_BUDGET_KEYS`): v_pec_km_s [km/s], sigma_z,
     sigma_z0_phot, delensing, form; absent keys as `jaxsiren.ErrorBudget`'s defaults (the
@@ -256,7 +261,7 @@ class Configuration:
             raise bad("jet", f"one of {JETS}")
         if self.instrument is not None and self.instrument not in INSTRUMENTS:
             raise bad("instrument", f"one of {INSTRUMENTS}")
-        if (
+        if self.local_rate is not None and (
             not isinstance(self.local_rate, int | float)
             or isinstance(self.local_rate, bool)
             or not (0 < self.local_rate <= 1e5)
@@ -271,6 +276,13 @@ class Configuration:
         n = self.implied_prior_sources
         if not isinstance(n, int) or isinstance(n, bool) or not (256 <= n <= 10**7):
             raise bad("implied_prior_sources", "an integer in [256, 10000000]")
+
+    @property
+    def effective_local_rate(self) -> float:
+        """R0 [Gpc^-3 yr^-1]: `local_rate`, else the jet preset's calibrated one, else 300."""
+        if self.local_rate is not None:
+            return float(self.local_rate)
+        return JET_LOCAL_RATES[self.jet] if self.jet is not None else DEFAULT_LOCAL_RATE
 
     @property
     def threshold(self) -> float:

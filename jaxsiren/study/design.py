@@ -174,7 +174,7 @@ class Design(eqx.Module):
             analysis_prior=implied,
             error_budget=error_budget_of(cfg),
             observing_years=None if observing_years is None else float(observing_years),
-            local_rate=float(cfg.local_rate),
+            local_rate=cfg.effective_local_rate,
             counterpart_fraction=None if counterpart_fraction is None else float(counterpart_fraction),
             method=cfg.method,
         )
