@@ -473,6 +473,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ra.add_argument("--n-sources", type=int, default=16384)
     ra.add_argument("--seed", type=int, default=0)
+    ra.add_argument(
+        "--no-host", action="store_true", help="count every joint event as a siren (no host-redshift step)"
+    )
+    ra.add_argument(
+        "--paper-budget",
+        action="store_true",
+        help="the paper's error budget (lensing alone) and detectors always on, instead of the full "
+        "budget (500 km/s peculiar velocities) and 85%% duty cycles",
+    )
     ra.add_argument("--json", action="store_true", help="print the results as JSON")
     for sp in (r, s, f, g, pl, d, ra):
         sp.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS)
@@ -517,7 +526,7 @@ def calibration_lines(cal) -> list[str]:
 
 def cmd_rates(args, say):
     from jaxsiren.study.assemble import joint_rates_of
-    from jaxsiren.study.config import Configuration
+    from jaxsiren.study.config import FULL_BUDGET, REALISTIC_DUTY_CYCLE, Configuration
 
     if args.calibrate:
         return cmd_calibrate(args, say)
@@ -525,10 +534,14 @@ def cmd_rates(args, say):
         "rates", network=args.network, snr_threshold=args.snr_threshold,
         jet=args.jet or "power-law-salafia2023",
         instrument=args.instrument, prior="implied", local_rate=args.local_rate, seed=args.seed,
+        error_budget=None if args.paper_budget else dict(FULL_BUDGET),
+        duty_cycle=None if args.paper_budget else REALISTIC_DUTY_CYCLE,
     )  # fmt: skip
     if args.n_sources < 100:
         raise ValueError(f"--n-sources must be >= 100, got {args.n_sources}")
-    res = joint_rates_of(cfg, args.n_sources).to_dict()
+    from jaxsiren.sirens.host import HostModel
+
+    res = joint_rates_of(cfg, args.n_sources, host=None if args.no_host else HostModel()).to_dict()
     if args.json:
         print(json.dumps(res, indent=1))
         return
@@ -538,7 +551,13 @@ def cmd_rates(args, say):
         f"GRB in view {res['grb_rate_per_yr']:.4g}/yr")  # fmt: skip
     say(f"  joint GW+GRB {res['joint_rate_per_yr']:.4g}/yr; z quantiles {res['z_quantiles']}; "
         f"iota quantiles [deg] {res['iota_quantiles_deg']}")  # fmt: skip
-    say(f"  sigma(H0)/H0 = 1%: {res['events_to_1pct_H0']:.3g} joint events, "
+    sirens = "joint events"
+    if "host_rate_per_yr" in res:
+        sirens = "with a host redshift"
+        say(f"  with a host redshift {res['host_rate_per_yr']:.4g}/yr ({res['host_redshift_fraction']:.1%}; "
+            f"spectroscopic {res['spectroscopic_fraction']:.1%}); GW Omega90 quantiles [deg^2] "
+            f"{res['omega90_quantiles_deg2'] or 'not needed'}")  # fmt: skip
+    say(f"  sigma(H0)/H0 = 1%: {res['events_to_1pct_H0']:.3g} events {sirens}, "
         f"{res['years_to_1pct_H0']:.3g} yr; 0.5%: {res['years_to_0.5pct_H0']:.3g} yr")  # fmt: skip
 
 

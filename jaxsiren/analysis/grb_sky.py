@@ -27,6 +27,7 @@ from jaxsiren._compile import jit
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.cosmology import Cosmology, luminosity_distance
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
+from jaxsiren.sirens.host import HostModel, host_odds
 from jaxsiren.sirens.population import Population, merger_rate, redshift_density
 
 Z_MIN = 1e-4
@@ -69,14 +70,46 @@ def grb_sky_rate(
     return _grb_sky_rate(args[0], inst, *args[1:], int(n_z), int(n_theta))
 
 
-@jit
-def _grb_sky_rate(jet, inst, cosmo, population, local_rate, tau, n_z, n_theta):
+def _seen_per_ln_z(jet, inst, cosmo, population, tau, n_z, n_theta):
+    """(z nodes, weights x bursts seen per unit ln z [Mpc^3, per unit local rate]) on the
+    Gauss-Legendre rule in ln z: the integrand of the sky rate, node by node."""
     u, w = gauss_legendre(jnp.log(Z_MIN), jnp.log(population.z_max), n_z)
     z = jnp.exp(u)
     density = redshift_density(cosmo, population, z) / merger_rate(cosmo, population, 0.0)
     seen = burst_fraction(jet, inst, cosmo, z, tau=tau, n_theta=n_theta)
-    # dz = z du; density in Mpc^3 per unit z, R0 per Gpc^3.
-    return inst.efficiency * local_rate * 1e-9 * jnp.sum(w * z * density * seen)
+    return z, w * z * density * seen  # dz = z du; density in Mpc^3 per unit z
 
 
-__all__ = ["burst_fraction", "grb_sky_rate"]
+@jit
+def _grb_sky_rate(jet, inst, cosmo, population, local_rate, tau, n_z, n_theta):
+    _, seen = _seen_per_ln_z(jet, inst, cosmo, population, tau, n_z, n_theta)
+    return inst.efficiency * local_rate * 1e-9 * jnp.sum(seen)  # R0 per Gpc^3
+
+
+def redshift_fractions(
+    jet: Jet,
+    inst: Instrument,
+    cosmo: Cosmology,
+    population: Population,
+    host: HostModel,
+    *,
+    tau=DEFAULT_FLUX_TAU,
+    n_z: int = N_Z,
+    n_theta: int = N_THETA,
+) -> tuple[Float[Array, ""], Float[Array, ""]]:
+    """Fractions of the bursts `inst` detects (no GW localisation) that `host` gives a
+    redshift of any kind and a spectroscopic one: the model's number for a burst sample
+    such as Swift's short GRBs, to hold against the observed (`sirens.host`)."""
+    args = as_traced((jet, cosmo, population, host, tau))
+    return _redshift_fractions(args[0], inst, *args[1:], int(n_z), int(n_theta))
+
+
+@jit
+def _redshift_fractions(jet, inst, cosmo, population, host, tau, n_z, n_theta):
+    z, seen = _seen_per_ln_z(jet, inst, cosmo, population, tau, n_z, n_theta)
+    odds = host_odds(host, inst, luminosity_distance(cosmo, z), jnp.inf)
+    total = jnp.sum(seen)
+    return jnp.sum(seen * odds.redshift) / total, jnp.sum(seen * odds.spectroscopic) / total
+
+
+__all__ = ["burst_fraction", "grb_sky_rate", "redshift_fractions"]

@@ -30,6 +30,7 @@ import numpy as np
 from jaxsiren._checks import require_x64
 from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
+from jaxsiren.analysis.host_step import HOST_SOURCES, HostYield, host_step
 from jaxsiren.analysis.inference import cosmology_fisher
 from jaxsiren.cosmology import Cosmology
 from jaxsiren.gw.duty_cycle import cycled, on_states, state_probabilities
@@ -39,6 +40,7 @@ from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
 from jaxsiren.sirens.distance_errors import distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, total_error
+from jaxsiren.sirens.host import HostModel
 from jaxsiren.sirens.population import (
     Population,
     RedshiftTable,
@@ -127,16 +129,25 @@ class JointRates:
     prior: TabulatedPrior
     """The inclination prior of the joint events (`TabulatedPrior`)."""
     n_sources: int
+    host: HostYield | None = None
+    """The host step (`host_step`), if asked for: host-redshift fraction and sigma(H0)."""
+
+    @property
+    def host_rate_per_yr(self) -> float:
+        """Joint events per year with a host redshift (the joint rate without a host step)."""
+        return self.joint_rate_per_yr * (1.0 if self.host is None else self.host.fraction)
 
     def events_for(self, target: float) -> float:
-        """Joint events for sigma(H0)/H0 = target."""
-        return (self.sigma_h0_over_h0_one_event / target) ** 2
+        """Sirens for sigma(H0)/H0 = target: joint events, or with a host step the joint
+        events with a host redshift."""
+        one = self.sigma_h0_over_h0_one_event if self.host is None else self.host.sigma_h0_over_h0_one_event
+        return (one / target) ** 2
 
     def years_for(self, target: float) -> float:
-        """Years of observation for sigma(H0)/H0 = target (inf if there are no joint events)."""
-        if not self.joint_rate_per_yr > 0:
+        """Years of observation for sigma(H0)/H0 = target (inf if there are no sirens)."""
+        if not self.host_rate_per_yr > 0:
             return float("inf")
-        return self.events_for(target) / self.joint_rate_per_yr
+        return self.events_for(target) / self.host_rate_per_yr
 
     def to_dict(self) -> dict:
         return {
@@ -155,7 +166,15 @@ class JointRates:
             "years_to_1pct_H0": self.years_for(0.01),
             "years_to_0.5pct_H0": self.years_for(0.005),
             "n_sources": self.n_sources,
-        }
+            **({} if self.host is None else {
+                "host_redshift_fraction": self.host.fraction,
+                "spectroscopic_fraction": self.host.spectroscopic_fraction,
+                "localised_fraction": self.host.localised_fraction,
+                "host_rate_per_yr": self.host_rate_per_yr,
+                "sigma_H0_over_H0_one_host_event": self.host.sigma_h0_over_h0_one_event,
+                "omega90_quantiles_deg2": self.host.omega90_quantiles_deg2,
+            }),
+        }  # fmt: skip
 
 
 Z_TILT = 0.1
@@ -280,6 +299,8 @@ def joint_rates(
     jet_name: str = "",
     selection: GWSelection | None = None,
     error_budget: ErrorBudget | None = None,
+    host: HostModel | None = None,
+    host_sources: int = HOST_SOURCES,
 ) -> JointRates:
     """Joint GW + GRB rates, distributions, implied prior and sigma(H0) per event (module docstring).
 
@@ -287,6 +308,9 @@ def joint_rates(
     cosmology, population and n_sources (checked), to share them between jets and
     instruments; the result is the same as without it. `error_budget` (default: the paper's,
     lensing alone) sets each joint event's sigma_tot, and so sigma(H0) and the events to 1%.
+    `host`: the host step (`host_step`, on `host_sources` resampled joint events); the
+    events and years to a target then count only joint events with a host redshift, each
+    with its kind's redshift error.
     """
     require_x64("jaxsiren.joint_rates")
     if not local_rate > 0:
@@ -351,6 +375,15 @@ def joint_rates(
     weight = w_src[hit] / w_src[hit].sum()
     f_one = cosmology_fisher(cosmo, z[hit], sigma / np.sqrt(weight))
     sigma_h0 = float(np.sqrt(np.asarray(invert_fisher(f_one).cov)[0, 0])) / float(cosmo.H0)
+    found = None
+    if host is not None:
+        masks = on_states(network)[on_states(network).sum(-1) > 0] if cycled(network) else None
+        found = host_step(
+            jax.random.fold_in(key, 11), events=ev, z=z[hit], weight=w_src[hit],
+            state_mask=None if masks is None else masks[state], sigma_inst=np.asarray(err.sigma),
+            network=network, instrument=instrument, host=host, budget=budget, cosmo=cosmo,
+            n_resampled=host_sources,
+        )  # fmt: skip
     return JointRates(
         network=network.name,
         jet=jet_name or jet.profile,
@@ -367,6 +400,7 @@ def joint_rates(
         sigma_h0_over_h0_one_event=sigma_h0,
         prior=prior,
         n_sources=int(n_sources),
+        host=found,
     )
 
 

@@ -10,6 +10,7 @@ import math
 
 import jax
 
+from jaxsiren.analysis.host_step import HOST_SOURCES
 from jaxsiren.analysis.rates import IMPLIED_PRIOR_SOURCES, GWSelection, JointRates, gw_selection, joint_rates
 from jaxsiren.cosmology import FlatLambdaCDM
 from jaxsiren.gw.detectors import SITES, Site, site_detectors
@@ -18,6 +19,7 @@ from jaxsiren.gw.network import Network, network
 from jaxsiren.gw.psd import load_noise_curve, noise_curve
 from jaxsiren.sirens.counterpart import Instrument, Jet, instrument, jet
 from jaxsiren.sirens.error_budget import ErrorBudget
+from jaxsiren.sirens.host import HostModel
 from jaxsiren.sirens.population import SFR_MODELS, FiducialSFR, Population
 from jaxsiren.sirens.priors import FaceOnPrior, JetPrior, MeasuredVPrior, Prior
 from jaxsiren.study.config import Configuration, NetworkSpec
@@ -87,11 +89,14 @@ def joint_rates_of(
     n_sources: int = IMPLIED_PRIOR_SOURCES,
     *,
     selection: GWSelection | None = None,
+    host: HostModel | None = None,
+    host_sources: int = HOST_SOURCES,
     **grid,
 ) -> JointRates:
     """Joint GW + GRB rates of a configuration with `jet` and `instrument` (seeded by
     ``cfg.seed``); its ``.prior`` is the configuration's prior "implied". `selection`:
-    `gw_selection_of` a configuration differing only in jet and instrument (checked)."""
+    `gw_selection_of` a configuration differing only in jet and instrument (checked).
+    `host`: add the host step (`jaxsiren.analysis.host_step`)."""
     pair = counterpart_of(cfg)
     if pair is None:
         raise ValueError(f"configuration {cfg.name!r} has no jet and instrument")
@@ -108,6 +113,8 @@ def joint_rates_of(
         jet_name=cfg.jet,
         selection=selection,
         error_budget=error_budget_of(cfg),
+        host=host,
+        host_sources=host_sources,
     )
 
 
