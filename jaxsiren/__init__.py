@@ -27,7 +27,10 @@ _PUBLIC = {
     "jaxsiren.analysis.gp": ("fit_gp", "hubble_from_distances", "reconstruct"),
     "jaxsiren.analysis.grb_sky": ("grb_sky_rate",),
     "jaxsiren.analysis.inference": ("cosmology_fisher", "fisher_sigmas", "sample_posterior"),
-    "jaxsiren.analysis.rates": ("GWSelection", "JointRates", "gw_selection", "joint_rates"),
+    "jaxsiren.analysis.rates": ("JointEvents", "JointRates", "joint_rates"),
+    "jaxsiren.analysis.selection": ("GWSelection", "gw_selection"),
+    "jaxsiren.sirens.conditioned_prior": ("RedshiftBinnedPrior",),
+    "jaxsiren.sirens.host": ("HostModel", "host_odds"),
     "jaxsiren.cosmology": (
         "Cosmology",
         "FlatLambdaCDM",

@@ -11,7 +11,7 @@ import pytest
 from scipy import integrate
 
 import jaxsiren as js
-from jaxsiren.analysis import rates
+from jaxsiren.analysis import rates, selection
 from jaxsiren.sirens import counterpart
 from jaxsiren.study import config
 
@@ -126,12 +126,12 @@ def test_snr_is_a_quadratic_in_v(net_etce):
     patterns. The reconstruction from `polarisation_snr2` (one pass) matches direct SNRs at
     any v to round-off (1e-10), so no term odd in v is missing."""
     ev = js.SourceParams(*(np.full(5, x) for x in (1.4, 0.249, 3000.0, 1.1, 2.0, 0.4, 0.5, 1000.0, 0.3)))
-    quad = rates.snr_quadratic(ev, net_etce)
+    quad = selection.snr_quadratic(ev, net_etce)
     v = np.array([0.0, 0.13, 0.5, 0.77, 0.999])
     direct = js.snr(js.SourceParams(*(np.asarray(getattr(ev, f)) for f in ("mc", "eta", "dl", "theta",
                     "phi", "psi")), v, np.asarray(ev.tc), np.asarray(ev.phic)), net_etce)  # fmt: skip
     np.testing.assert_allclose(
-        np.asarray(rates.snr_at(quad, jnp.asarray(v)))[0], np.asarray(direct), rtol=1e-10
+        np.asarray(selection.snr_at(quad, jnp.asarray(v)))[0], np.asarray(direct), rtol=1e-10
     )
 
 
@@ -229,7 +229,7 @@ def test_a_shared_gw_selection_gives_the_same_rates(joint, net_etce, cosmo):
     # separate call gives (the same arrays: equal exactly); a selection made with another
     # key or network is refused, not silently reused.
     args = dict(network=net_etce, cosmo=cosmo, population=js.Population(), n_sources=1024)
-    sel = rates.gw_selection(jax.random.key(3), **args)
+    sel = selection.gw_selection(jax.random.key(3), **args)
     jet = counterpart.jet("power-law-salafia2023")
     case = dict(snr_threshold=12.0, jet=jet, instrument=GBM, selection=sel)
     shared = rates.joint_rates(jax.random.key(3), **case, **args)

@@ -94,7 +94,7 @@ def test_published_parameters_fail_the_sky():
 def test_calibration_recovers_the_shipped_preset_and_reports_impossible_targets():
     """The fit of the Gaussian family lands on the shipped preset, with a good chi^2: every
     coordinate within 1% of its fit error (the preset is the fit rounded to 4 digits, 1e-4
-    in the logarithms, against errors of 0.07-1.3). A GBM rate 100x the observed cannot be
+    in the logarithms, against errors of 0.07-1.3). A GBM rate 10x the observed (BAT kept) cannot be
     met with the family's priors, and the fit says so instead of returning a jet silently."""
     name = "gaussian-gw170817"
     cal = calibration.calibrate(name)
@@ -107,7 +107,7 @@ def test_calibration_recovers_the_shipped_preset_and_reports_impossible_targets(
     np.testing.assert_array_less(np.abs(fitted - shipped), 0.01 * errors)
     assert math.isfinite(cal.chi2) and cal.dof == 2
     key = "Fermi-GBM short GRBs [1/yr]"
-    absurd = {key: dataclasses.replace(calibration.OBSERVED[key], value=4000.0)}
+    absurd = {key: dataclasses.replace(calibration.OBSERVED[key], value=400.0)}
     with pytest.raises(ValueError, match="cannot meet its targets") as err:
         calibration.calibrate(name, observed=absurd, strict=True)
     assert "Fermi-GBM short GRBs [1/yr]: pull" in str(err.value) and "GBM/BAT ratio" in str(err.value)

@@ -140,12 +140,12 @@ def test_gbm_host_step_uses_the_gw_area(bat_rates):
 def _joint_weights(cfg, sel):
     """Per source, the isotropic average of P_GW P_GRB (not x in-view), brute force on the
     inclination grid of `rates` from the SNR quadratic forms."""
-    from jaxsiren.analysis import rates
+    from jaxsiren.analysis import rates, selection
 
     jet, inst = assemble.counterpart_of(cfg)
     iota = np.linspace(0.0, np.pi / 2, rates.N_IOTA)
     v = np.cos(iota)
-    snr = np.asarray(rates.snr_at(sel.quad, v))
+    snr = np.asarray(selection.snr_at(sel.quad, v))
     p_grb = np.asarray(
         counterpart.detection_probability(jet, inst, sel.z[:, None], np.asarray(sel.params.dl)[:, None], v,
                                           in_view=False)

@@ -14,7 +14,7 @@ budget: spectroscopic events with `HostModel.sigma_z_spec`, photometric ones wit
 
 The GW sky area changes the host odds only through the optical search, so it is skipped
 (set to infinity) where the instrument's own area already gives the search a probability
-within 1e-6 of 1 (`needs_gw_area`): every arcminute-class imager, not Fermi-GBM.
+within 1e-3 of 1 (`needs_gw_area`): every arcminute-class imager, not Fermi-GBM.
 """
 
 import dataclasses
@@ -39,7 +39,9 @@ from jaxsiren.sirens.host import HostModel, host_odds
 HOST_SOURCES = 1024
 """Joint events resampled for the host step: the host fraction's Monte Carlo error is
 ~0.5/sqrt(1024) = 1.6% absolute at most, well below the model's own uncertainty."""
-_SEARCH_CERTAIN = 1e-6
+_SEARCH_CERTAIN = 1e-3
+"""The GW area is skipped where the instrument's own leaves the search at most this far from
+certain: the odds then move by < 0.1%, below the resample's ~1.6% error."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,7 +155,8 @@ def host_step(
     # localise, e.g. one interferometer on); none where the instrument's area suffices.
     quantiles = {}
     if needs_gw_area(host, instrument):
-        quantiles = {f"{q:g}": float(np.quantile(omega, q)) for q in (0.5, 0.9)}
+        # No interpolation between order statistics: inf - inf would be NaN.
+        quantiles = {f"{q:g}": float(np.quantile(omega, q, method="inverted_cdf")) for q in (0.5, 0.9)}
     return HostYield(
         fraction=fraction,
         spectroscopic_fraction=float(np.mean(spec)),

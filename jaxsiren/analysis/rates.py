@@ -32,25 +32,29 @@ from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
 from jaxsiren.analysis.host_step import HOST_SOURCES, HostYield, host_step
 from jaxsiren.analysis.inference import cosmology_fisher
+from jaxsiren.analysis.selection import (
+    GWSelection,
+    _check_selection,
+    gw_selection,
+    observing_states,
+    snr_at,
+)
 from jaxsiren.cosmology import Cosmology
-from jaxsiren.gw.duty_cycle import cycled, on_states, state_probabilities
+from jaxsiren.gw.duty_cycle import cycled, on_states
 from jaxsiren.gw.fisher import invert_fisher, polarisation_fisher
-from jaxsiren.gw.network import Network, polarisation_snr2
+from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.conditioned_prior import Z_EDGES, RedshiftBinnedPrior, redshift_bin
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
 from jaxsiren.sirens.distance_errors import distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, total_error
 from jaxsiren.sirens.host import HostModel
 from jaxsiren.sirens.population import (
     Population,
-    RedshiftTable,
-    draw_sources,
     merger_rate,
     redshift_density,
-    redshift_table,
-    table_from_density,
 )
-from jaxsiren.sirens.priors import FlatPrior, TabulatedPrior
+from jaxsiren.sirens.priors import TabulatedPrior
 
 DEFAULT_LOCAL_RATE = 300.0
 """Local BNS merger rate [Gpc^-3 yr^-1]: the fiducial of Nitz & Dal Canton 2021
@@ -74,34 +78,20 @@ def _bns_rate_per_yr(cosmo, pop, local_rate, n_z):
     return local_rate * 1e-9 * jnp.trapezoid(density, z)
 
 
-def snr_quadratic(params, net: Network, **kw):
-    """(A, B) of each source with rho^2(v) = A (1+v^2)^2 + B v^2 (`polarisation_snr2`).
+@dataclasses.dataclass(frozen=True, eq=False)
+class JointEvents:
+    """The sources behind a joint-rate estimate that GW and GRB can detect together, each at
+    one inclination (and detector state) drawn from its joint-detection weights: a
+    GRB-selected sample, each event weighted by `weight` (resample in proportion to it for
+    events as the sky gives them)."""
 
-    Exact: the strain is A f^(-7/6) [(1+v^2) F+ + 2 i v Fx] with real patterns, so
-    |h|^2 has no term odd in v (tests check other v against direct SNRs). One pass over
-    the sources, the cost of a joint-rate estimate's selection.
-    """
-    plus, cross = polarisation_snr2(params, net, **kw)
-    return np.asarray(plus), 4.0 * np.asarray(cross)
-
-
-def observing_states(net: Network, quad) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
-    """(A, B) of each source in each on/off state with a detector on, (S, n) each, and the
-    states' probabilities (S,), from per-detector `quad` ((n, n_det) each; `snr_quadratic`
-    with ``per_detector=True``). Without duty cycles: the network's (A, B), S = 1."""
-    if not cycled(net):
-        return tuple(np.asarray(x)[None] for x in quad), np.ones(1)
-    masks = on_states(net)
-    seen = masks.sum(-1) > 0  # none on: nothing detected, left out (as in the forecast)
-    masks = masks[seen]
-    prob = np.asarray(state_probabilities(net))[seen]
-    return tuple(masks @ np.asarray(x).T for x in quad), prob
-
-
-def snr_at(quad, v):
-    """Network SNR at inclination v = cos(iota) from `snr_quadratic`'s (A, B)."""
-    a, b = (jnp.asarray(x)[..., None] for x in quad)
-    return jnp.sqrt(jnp.maximum(a * (1.0 + v**2) ** 2 + b * v**2, 0.0))
+    params: SourceParams
+    """The events (numpy fields), v at the drawn inclination."""
+    z: np.ndarray
+    weight: np.ndarray
+    """Importance-weighted joint-detection weight of each event (any normalisation)."""
+    fisher: np.ndarray
+    """(n, 2, 2) (d_L, v) Fisher block of each at its inclination and detector state."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -125,12 +115,19 @@ class JointRates:
     iota_quantiles_deg: dict
     """Inclination [deg] of joint events: 50%, 90% and 99% quantiles."""
     sigma_h0_over_h0_one_event: float
-    """sigma(H0)/H0 per joint event (sigma for N events is this / sqrt(N)); H0, Om free."""
+    """sigma(H0)/H0 per joint event (sigma for N events is this / sqrt(N)); H0, Om free; each
+    event analysed with the inclination prior of its redshift (`prior_by_z`)."""
+    sigma_h0_over_h0_one_event_pooled: float
+    """The same with one pooled prior (`prior`) for every event."""
     prior: TabulatedPrior
-    """The inclination prior of the joint events (`TabulatedPrior`)."""
+    """The inclination prior of the joint events (`TabulatedPrior`), pooled over redshift."""
+    prior_by_z: RedshiftBinnedPrior
+    """p(iota | z, GW and GRB detected): one prior per redshift bin (`Z_EDGES`)."""
     n_sources: int
     host: HostYield | None = None
     """The host step (`host_step`), if asked for: host-redshift fraction and sigma(H0)."""
+    events: JointEvents | None = None
+    """The jointly detectable sources at their drawn inclinations (`JointEvents`)."""
 
     @property
     def host_rate_per_yr(self) -> float:
@@ -162,6 +159,10 @@ class JointRates:
             "z_quantiles": self.z_quantiles,
             "iota_quantiles_deg": self.iota_quantiles_deg,
             "sigma_H0_over_H0_one_event": self.sigma_h0_over_h0_one_event,
+            "sigma_H0_over_H0_one_event_pooled_prior": self.sigma_h0_over_h0_one_event_pooled,
+            "z_edges": [float(x) for x in Z_EDGES[:-1]],
+            "joint_fraction_by_z": [float(x) for x in self.prior_by_z.weights],
+            "mean_iota_deg_by_z": [float(x) for x in self.prior_by_z.mean_iota_deg],
             "events_to_1pct_H0": self.events_for(0.01),
             "years_to_1pct_H0": self.years_for(0.01),
             "years_to_0.5pct_H0": self.years_for(0.005),
@@ -177,22 +178,8 @@ class JointRates:
         }  # fmt: skip
 
 
-Z_TILT = 0.1
-"""Sources are drawn from q(z) ~ p(z)/(z + Z_TILT) and weighted by p/q: nearby events are
-rare but each carries much more H0 information than one at z ~ 1 (its fractional error
-is the v prior's floor, and H0 alone sets d_L there), so without the tilt the information
-per event converges slowly (ET+CE, power-law jet, GBM, 4,096 sources, seeds 1-3: 6.3-12.4
-events for 1% on H0 without the tilt, 5.4-7.9 with it)."""
-
-
-def tilted_table(table: RedshiftTable) -> tuple[RedshiftTable, float]:
-    """The redshift table of q(z) = p(z)/(z + Z_TILT)/norm and norm."""
-    proposal, norm = table_from_density(table.z, table.pdf / (table.z + Z_TILT))
-    return proposal, float(norm)
-
-
 @functools.partial(jax.jit, static_argnames=("inst",))
-def _block_sums(quad, prob, z, dl, r, key, iota, w, jet: Jet, inst: Instrument, threshold, flux_tau):
+def _block_sums(quad, prob, z, dl, r, key, iota, w, jet: Jet, inst: Instrument, threshold, flux_tau, z_bin):
     """One block of sources on the inclination grid, reduced on the device.
 
     `quad` is each source's (A, B) in each detector state, (S, block) each, and `prob` the
@@ -209,79 +196,10 @@ def _block_sums(quad, prob, z, dl, r, key, iota, w, jet: Jet, inst: Instrument, 
     flat = jnp.moveaxis(q, 0, 1).reshape(q.shape[1], -1)  # (block, S * N_IOTA)
     logits = jnp.where(flat > 0, jnp.log(jnp.where(flat > 0, flat, 1.0)), -jnp.inf)
     choice = jnp.where(jnp.any(flat > 0, -1), jax.random.categorical(key, logits, axis=-1), -1)
-    both = jnp.sum(r[:, None] * jnp.sum(p_gw, 0) * p_grb, 0)
-    return jnp.sum(w * jnp.sum(p_gw, 0), -1), jnp.sum(w * p_grb, -1), jnp.sum(flat, -1), both, choice
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class GWSelection:
-    """The sources behind a joint-rate estimate and their SNR quadratic forms: what every
-    jet and instrument of one network, population, cosmology and key share (`gw_selection`).
-
-    The pass over every source's strain is the dearest part of `joint_rates`; computing it
-    once per network instead of once per (jet, instrument) is what this is for.
-    """
-
-    key_data: np.ndarray
-    """`jax.random.key_data` of the key it was drawn with (checked by `joint_rates`)."""
-    network: Network
-    cosmo: Cosmology
-    population: Population
-    params: SourceParams
-    """The sources (numpy fields; v is not used: the inclination is integrated)."""
-    z: np.ndarray
-    weight: np.ndarray
-    """Importance weight p(z)/q(z) of each source (`Z_TILT`)."""
-    quad: tuple[np.ndarray, np.ndarray]
-    """`snr_quadratic` (A, B) of each source on `network`, (n,) each; with duty cycles per
-    detector, (n, n_det) each (`observing_states`)."""
-
-    @property
-    def n_sources(self) -> int:
-        return int(self.z.shape[0])
-
-
-def gw_selection(key, *, network: Network, cosmo: Cosmology, population: Population, n_sources: int):
-    """The `GWSelection` `joint_rates` with the same arguments would draw and evaluate."""
-    require_x64("jaxsiren.gw_selection")
-    if not n_sources >= 100:
-        raise ValueError(f"n_sources must be >= 100, got {n_sources}")
-    key_src, _ = jax.random.split(key)
-    proposal, tilt_norm = tilted_table(redshift_table(cosmo, population))
-    src = draw_sources(key_src, jnp.arange(n_sources), proposal, population, FlatPrior(), cosmo)
-    params = jax.tree.map(np.asarray, src.params)
-    z = np.asarray(src.z)
-    return GWSelection(
-        key_data=np.asarray(jax.random.key_data(key)),
-        network=network,
-        cosmo=cosmo,
-        population=population,
-        params=params,
-        z=z,
-        weight=tilt_norm * (z + Z_TILT),  # p(z)/q(z), exact: q = p/(z + Z_TILT)/norm
-        quad=snr_quadratic(params, network, per_detector=bool(cycled(network))),
-    )
-
-
-def _check_selection(sel: GWSelection, key, network, cosmo, population, n_sources):
-    """Raise ValueError unless `sel` is what `gw_selection` gives for these arguments."""
-    same = (
-        np.array_equal(sel.key_data, np.asarray(jax.random.key_data(key)))
-        and sel.n_sources == n_sources
-        and all(_same_tree(a, b) for a, b in ((sel.network, network), (sel.cosmo, cosmo),
-                                               (sel.population, population)))
-    )  # fmt: skip
-    if not same:
-        raise ValueError(
-            "selection was made for another key, network, cosmology, population or n_sources; "
-            "make it with gw_selection(...) and the same arguments"
-        )
-
-
-def _same_tree(a, b) -> bool:
-    la, ta = jax.tree.flatten(a)
-    lb, tb = jax.tree.flatten(b)
-    return ta == tb and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb, strict=True))
+    both = r[:, None] * jnp.sum(p_gw, 0) * p_grb  # (block, N_IOTA)
+    # Per redshift bin (`Z_EDGES`): one-hot (block, K) against the node sums.
+    by_z = jax.nn.one_hot(z_bin, len(Z_EDGES) - 1, dtype=both.dtype).T @ both
+    return jnp.sum(w * jnp.sum(p_gw, 0), -1), jnp.sum(w * p_grb, -1), jnp.sum(flat, -1), by_z, choice
 
 
 def joint_rates(
@@ -336,15 +254,18 @@ def joint_rates(
     padded = [np.concatenate([x, np.repeat(x[:, -1:], pad, 1)], 1) for x in quad]
     padded += [np.concatenate([x, np.repeat(x[-1:], pad)]) for x in (z, params.dl)]
     padded.append(np.concatenate([r, np.zeros(pad)]))
+    z_bin = redshift_bin(padded[2])
     blocks = []
     for lo in range(0, n_sources, block):
         a, b = (x[:, lo : lo + block] for x in padded[:2])
         zb, dlb, rb = (x[lo : lo + block] for x in padded[2:])
         key_b = jax.random.fold_in(key_iota, lo)
-        out = _block_sums((a, b), prob, zb, dlb, rb, key_b, iota, w, jet, instrument, snr_threshold, flux_tau)
+        out = _block_sums((a, b), prob, zb, dlb, rb, key_b, iota, w, jet, instrument, snr_threshold, flux_tau,
+                          z_bin[lo : lo + block])  # fmt: skip
         blocks.append(jax.tree.map(np.asarray, out))
     gw, grb, joint, _, choice = (np.concatenate([blk[k] for blk in blocks])[:n_sources] for k in range(5))
-    both = sum(blk[3] for blk in blocks)
+    by_z = sum(blk[3] for blk in blocks)  # (K, N_IOTA)
+    both = by_z.sum(0)
     w_src = joint * r  # joint-detection weight of each source, importance-weighted
     rate = float(bns_rate_per_yr(cosmo, population, local_rate))
     eff = instrument.efficiency
@@ -356,6 +277,7 @@ def joint_rates(
             f"{instrument.threshold}); raise n_sources or check the jet and instrument"
         )
     prior = TabulatedPrior.from_density(iota_np, density)
+    by_z_prior = RedshiftBinnedPrior.from_node_sums(iota_np, by_z, prior)
     z_order = np.argsort(z)
     z_cdf = np.cumsum(w_src[z_order]) / w_src.sum()
     # sigma(H0) per joint event: one inclination per jointly detectable source.
@@ -369,12 +291,18 @@ def joint_rates(
     # strains (`polarisation_fisher`).
     a_hit, b_hit = (x[state, np.nonzero(hit)[0]] for x in quad)
     fim = polarisation_fisher(a_hit, b_hit / 4.0, ev.dl, ev.v)
-    err = distance_error(fim, ev.dl, ev.v, prior)
+    # Each event analysed with the prior of its redshift bin (the pooled one: `pooled`).
+    err = by_z_prior.distance_error(fim, ev.dl, ev.v, z[hit])
+    err_pooled = distance_error(fim, ev.dl, ev.v, prior)
     budget = ErrorBudget() if error_budget is None else error_budget
-    sigma = np.asarray(_total_errors(budget, err.sigma, z[hit], ev.dl, cosmo))
     weight = w_src[hit] / w_src[hit].sum()
-    f_one = cosmology_fisher(cosmo, z[hit], sigma / np.sqrt(weight))
-    sigma_h0 = float(np.sqrt(np.asarray(invert_fisher(f_one).cov)[0, 0])) / float(cosmo.H0)
+
+    def sigma_h0_of(sigma_inst):
+        sigma = np.asarray(_total_errors(budget, sigma_inst, z[hit], ev.dl, cosmo))
+        f_one = cosmology_fisher(cosmo, z[hit], sigma / np.sqrt(weight))
+        return float(np.sqrt(np.asarray(invert_fisher(f_one).cov)[0, 0])) / float(cosmo.H0)
+
+    sigma_h0 = sigma_h0_of(err.sigma)
     found = None
     if host is not None:
         masks = on_states(network)[on_states(network).sum(-1) > 0] if cycled(network) else None
@@ -398,7 +326,10 @@ def joint_rates(
             f"{q:g}": float(np.degrees(np.interp(q, prior.cdf, prior.iota))) for q in (0.5, 0.9, 0.99)
         },
         sigma_h0_over_h0_one_event=sigma_h0,
+        sigma_h0_over_h0_one_event_pooled=sigma_h0_of(err_pooled.sigma),
         prior=prior,
+        prior_by_z=by_z_prior,
+        events=JointEvents(params=ev, z=z[hit], weight=w_src[hit], fisher=np.asarray(fim)),
         n_sources=int(n_sources),
         host=found,
     )
@@ -411,15 +342,4 @@ def _total_errors(budget: ErrorBudget, sigma_inst, z, dl, cosmo):
     return total_error(sigma_inst, e.lensing, e.peculiar_velocity, e.redshift)
 
 
-__all__ = [
-    "DEFAULT_LOCAL_RATE",
-    "GWSelection",
-    "JointRates",
-    "bns_rate_per_yr",
-    "gw_selection",
-    "joint_rates",
-    "snr_at",
-    "observing_states",
-    "snr_quadratic",
-    "tilted_table",
-]
+__all__ = ["DEFAULT_LOCAL_RATE", "JointEvents", "JointRates", "bns_rate_per_yr", "joint_rates"]

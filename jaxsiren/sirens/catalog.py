@@ -217,7 +217,7 @@ def simulate_catalog(
     inclination: Prior | None = None,
     method: str = "posterior",
     batch_size: int | None = None,
-    max_draws: int = 10_000_000,
+    max_draws: int = 50_000_000,
     metadata: dict | None = None,
     progress=None,
     counterpart: tuple[Jet, Instrument] | None = None,

@@ -11,7 +11,8 @@ import math
 import jax
 
 from jaxsiren.analysis.host_step import HOST_SOURCES
-from jaxsiren.analysis.rates import IMPLIED_PRIOR_SOURCES, GWSelection, JointRates, gw_selection, joint_rates
+from jaxsiren.analysis.rates import IMPLIED_PRIOR_SOURCES, JointRates, joint_rates
+from jaxsiren.analysis.selection import GWSelection, gw_selection
 from jaxsiren.cosmology import FlatLambdaCDM
 from jaxsiren.gw.detectors import SITES, Site, site_detectors
 from jaxsiren.gw.duty_cycle import with_duty_cycle

@@ -56,7 +56,8 @@ from jaxtyping import Array
 from jaxsiren._checks import check_range, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_traced, event_mesh
 from jaxsiren._compile import jit
-from jaxsiren.analysis.rates import DEFAULT_LOCAL_RATE, Z_TILT, bns_rate_per_yr, tilted_table
+from jaxsiren.analysis.rates import DEFAULT_LOCAL_RATE, bns_rate_per_yr
+from jaxsiren.analysis.selection import Z_TILT, tilted_table
 from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
 from jaxsiren.gw.duty_cycle import on_states, state_probabilities
 from jaxsiren.gw.fisher import fisher_matrix
