@@ -30,8 +30,10 @@ import numpy as np
 from jaxsiren._io import atomic_write, process_0_value, unreadable
 from jaxsiren.analysis.inference import write_chains
 from jaxsiren.sirens.catalog_io import write_catalog
+from jaxsiren.sirens.counterpart import JET_LOCAL_RATES, JETS, jet
+from jaxsiren.sirens.host import HostModel
 from jaxsiren.study import assemble, pipeline, plotting, referee
-from jaxsiren.study.config import REALISTIC_DUTY_CYCLE, preset
+from jaxsiren.study.config import FULL_BUDGET, REALISTIC_DUTY_CYCLE, preset
 
 PAPER_CONFIGS = ("A", "B", "C", "D")
 FURTHER = {
@@ -54,6 +56,15 @@ class Settings:
         self.gp_starts = 1 if fast else 4
         self.rate_sources = 2048 if fast else 32768  # sources behind each joint-rate estimate
         self.rate_cases = RATE_CASES[-4:-2] if fast else RATE_CASES  # fast: ET+CE, power-law jet
+        # The realistic rates (duty-cycled networks: 2^5 detector states on ET+CE, a program
+        # per instrument, and GBM's 9x9 Fisher for its host step) and the jets' calibration
+        # table (a sky-rate program per jet and instrument) cost ~35 s of a cold smoke run,
+        # which sits at its 60 s budget: the full run only.
+        self.realistic_rate_cases = () if fast else REALISTIC_RATE_CASES
+        self.calibration_table = not fast
+        # 2^5 detector states make a duty-cycled source 32x the grid of an always-on one:
+        # 4,096 sources (joint-rate scatter ~5%) keep the full run inside its 5 minutes.
+        self.realistic_rate_sources = 4096
         # Each implied jet prior: as many as a rate case, whose prior the GRB-selected catalog
         # then reuses (`same_joint_rates`).
         self.implied_prior_sources = self.rate_sources
@@ -334,6 +345,9 @@ def _counterparts(r: Run) -> dict:
     a catalog whose events need a detected GRB, analysed with the jet's own prior."""
     cats, st = r.made["catalogs"], r.st
     counterparts = {"marginalised": {}, "rates": [], "jet_catalogs": {}}
+    counterparts["calibration"] = (
+        r.store("jet_calibration", _calibration_table) if st.calibration_table else []
+    )
     for k in st.marginalised_configs:
         counterparts["marginalised"][k] = r.store(
             f"marginalised_{k}",
@@ -356,6 +370,22 @@ def _counterparts(r: Run) -> dict:
                         lambda cfg=cfg, net_name=net_name: rates_of(cfg, net_name))  # fmt: skip
         joint.append((cfg, rates))
         counterparts["rates"].append(rates.to_dict())
+    counterparts["rates_realistic"] = []
+    realistic = {}  # network -> duty-cycled sources and SNRs
+    for net_name, jet_name, inst in st.realistic_rate_cases:
+        cfg = preset("B" if net_name == "ET+CE" else "D").replace(
+            jet=jet_name, instrument=inst, prior="implied", seed=r.seed, error_budget=dict(FULL_BUDGET),
+            duty_cycle=REALISTIC_DUTY_CYCLE,
+        )  # fmt: skip
+        if net_name not in realistic:
+            realistic[net_name] = assemble.gw_selection_of(cfg, st.realistic_rate_sources)
+        rates = r.store(
+            f"rates_realistic_{net_name}_{jet_name}_{inst}",
+            lambda cfg=cfg, net_name=net_name: assemble.joint_rates_of(
+                cfg, st.realistic_rate_sources, selection=realistic[net_name], host=HostModel()
+            ),
+        )
+        counterparts["rates_realistic"].append(rates.to_dict())
     for name in JET_CATALOGS:
         cj = r.cfg_of(name).replace(n_events=st.jet_catalog_events)
         # Its implied prior is a rate case's own when the sizes agree: not estimated twice.
@@ -470,6 +500,32 @@ def _scatter_entry(c) -> dict:
     }
 
 
+def _calibration_table() -> list:
+    """Each jet preset with the R0 it ships with, and as its sources published it (R0 = 300),
+    against the observed sky (`jaxsiren.analysis.calibration.assess`: no fit)."""
+    from jaxsiren.analysis.calibration import FAMILIES, assess
+
+    out = []
+    for name in sorted(JETS):
+        for label, (j, r0) in (("calibrated", (jet(name), JET_LOCAL_RATES[name])),
+                               ("as published, R0 = 300", FAMILIES[name].published())):  # fmt: skip
+            table, checks = assess(j, r0)
+            out.append({"jet": name, "parameters": label, "local_rate_Gpc3_yr": float(r0),
+                        "rows": table, "checks": checks})  # fmt: skip
+    return out
+
+
+REALISTIC_RATE_CASES = tuple(
+    [
+        (n, "power-law-salafia2023", i)
+        for n in ("ET", "ET+CE")
+        for i in ("Fermi-GBM", "Swift-BAT", "THESEUS-XGIS")
+    ]
+    + [("ET+CE", "gaussian-gw170817", "Fermi-GBM")]
+)
+"""(network, jet, instrument) of the report's realistic joint-rate table: calibrated jets,
+the full budget, 85% duty cycles and the host step."""
+
 RATE_CASES = tuple(
     (n, j, i)
     for n in ("ET", "ET+CE")
@@ -547,6 +603,90 @@ def _collect(cats, extra, lcdm, gps, further, figures, st, seed, wall):
         },
         "wall_time_s": wall,
     }
+
+
+BELGACEM_2019 = (
+    "Belgacem et al. 2019 (JCAP 08, 015; arXiv:1907.01487): ET + 2 CE with a THESEUS-like "
+    "monitor, 907 joint detections in 10 years (~91/yr), as the paper quotes"
+)
+
+
+def _calibration_lines(rows: list) -> list[str]:
+    """The jets against the observed sky (`_calibration_table`)."""
+    lines = ["", "## Jets calibrated on the observed short-GRB sky", "",
+             "The full run; `--fast` leaves it out.", "",
+             "Each jet preset with the R0 it ships with (fitted by `jaxsiren rates --calibrate` to GRB "
+             "170817A and 80% of the observed GBM and BAT short-GRB rates; the 80% BNS fraction is our "
+             "assumption), and with its sources' own parameters at R0 = 300 (not calibrated). Rates are "
+             "BNS-origin bursts per year in each instrument's field of view and duty cycle.", "",
+             "| jet | parameters | R0 | L_iso(20 deg) [erg/s] | E_p(20 deg) [keV] | GBM /yr | BAT /yr | "
+             "GBM/BAT | checks failed |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    obs = {x["name"]: x["observed"] for x in rows[0]["rows"]} if rows else {}
+    keys = ("L_iso(GRB 170817A) [erg/s]", "E_p(GRB 170817A) [keV]", "Fermi-GBM short GRBs [1/yr]",
+            "Swift-BAT short GRBs [1/yr]")  # fmt: skip
+    lum, ep, gbm, bat = (obs.get(k) for k in keys)
+    if rows:
+        lines.append(f"| observed (all progenitors) | Goldstein et al. 2017; von Kienlin et al. 2020; "
+                     f"Sakamoto et al. 2011 | - | {lum:.3g} | {ep:.3g} | {gbm:.3g} | {bat:.3g} | "
+                     f"{gbm / bat:.2f} | - |")  # fmt: skip
+    for e in rows:
+        m = {x["name"]: x["model"] for x in e["rows"]}
+        failed = [k for k, ok in e["checks"].items() if not ok]
+        g, b = m["Fermi-GBM short GRBs [1/yr]"], m["Swift-BAT short GRBs [1/yr]"]
+        lines.append(f"| {e['jet']} | {e['parameters']} | {e['local_rate_Gpc3_yr']:.4g} | "
+                     f"{m['L_iso(GRB 170817A) [erg/s]']:.3g} | {m['E_p(GRB 170817A) [keV]']:.3g} | {g:.3g} | "
+                     f"{b:.3g} | {g / b:.2f} | {'; '.join(failed) or 'none'} |")  # fmt: skip
+    return lines
+
+
+def _realistic_rate_lines(rows: list) -> list[str]:
+    """Joint rates with the calibrated jets, the full budget, duty cycles and the host step."""
+    lines = ["", "## Joint GW + short-GRB sirens per year (calibrated jets, full budget, duty cycles, hosts)",
+             "", "The full run; `--fast` leaves this section out.", "",
+             "Calibrated jets at their R0; every detector on 85% of the time, independently; the full "
+             "error budget (500 km/s peculiar velocities); only joint events with a host redshift count "
+             "as sirens, each with its kind's redshift error (`jaxsiren.analysis.host_step`). GW Omega90 "
+             "is computed where the instrument's own localisation leaves the optical search in doubt "
+             f"(GBM). Published forecast to set beside the ET+CE rows: {BELGACEM_2019}.", "",
+             "| network | jet | instrument | joint /yr | with host z /yr | host fraction | spectroscopic | "
+             "GW Omega90 50/90% [deg^2] | sirens for 1% | years to 1% | years to 0.5% |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for e in rows:
+        om = e.get("omega90_quantiles_deg2") or {}
+        area = "/".join(_fmt(om[q], 3) for q in ("0.5", "0.9")) if om else "not needed"
+        lines.append(f"| {e['network']} | {e['jet']} | {e['instrument']} | {e['joint_rate_per_yr']:.3g} | "
+                     f"{e['host_rate_per_yr']:.3g} | {e['host_redshift_fraction']:.1%} | "
+                     f"{e['spectroscopic_fraction']:.1%} | {area} | {_fmt(e['events_to_1pct_H0'], 3)} | "
+                     f"{_fmt(e['years_to_1pct_H0'], 3)} | {_fmt(e['years_to_0.5pct_H0'], 3)} |")  # fmt: skip
+    if not rows:
+        lines.append("| (the full run) |" + " |" * 10)
+    return lines
+
+
+def _iota_by_z_lines(rows: list) -> list[str]:
+    """Mean inclination of joint events by redshift, and sigma(H0) per event with the pooled
+    and the redshift-conditioned prior (the first rate case)."""
+    if not rows:
+        return []
+    e = rows[0]
+    edges = [*e["z_edges"], None]
+    cells = [
+        f"{lo:g}-{hi:g}" if hi is not None else f">{lo:g}"
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True)
+    ]
+    keep = [i for i, f in enumerate(e["joint_fraction_by_z"]) if f >= 0.005]
+    share = " | ".join(f"{e['joint_fraction_by_z'][i]:.1%}" for i in keep)
+    iota = " | ".join(f"{e['mean_iota_deg_by_z'][i]:.1f}" for i in keep)
+    case = f"{e['network']}, {e['jet']}, {e['instrument']}"
+    return ["", f"Inclination of the joint events by redshift ({case}; bins holding >= 0.5% of them). "
+            "One prior pooled over redshift is too narrow for the nearby events and too wide for the "
+            "distant ones; each event is analysed with its redshift's prior (`RedshiftBinnedPrior`): "
+            f"sigma(H0)/H0 per joint event {_pct(e['sigma_H0_over_H0_one_event'])} with it, "
+            f"{_pct(e['sigma_H0_over_H0_one_event_pooled_prior'])} with the pooled prior (which also biases "
+            "H0: -0.19% on 8,192 noise-free GRB-selected events against -0.005%, "
+            "`tests/test_conditioned_prior.py`).", "",
+            "| z | " + " | ".join(cells[i] for i in keep) + " |", "|---|" + "---|" * len(keep),
+            f"| share of joint events | {share} |", f"| mean iota [deg] | {iota} |", ""]  # fmt: skip
 
 
 def _fmt(x, digits=4):
@@ -662,12 +802,17 @@ def _render_counterparts(c: dict | None, r: dict) -> list[str]:
             lines.append(f"| {k} | {label} | {_pct(e['sigma_H0_over_H0'])} | {e['sigma_Om']:.4f} | "
                          f"{e['mean_sigma_dl_over_dl']:.4f} | {by_z} | {e['ill_conditioned']} | "
                          f"{exact} |")  # fmt: skip
-    lines += ["", "## Joint GW + short-GRB rates (structured jets, gamma-ray instruments)", "",
-              "Local BNS rate R0 as given (Gpc^-3 yr^-1); years for sigma(H0)/H0 = 1% (0.5%) from the "
-              "joint events alone, analysed with the inclination prior the jet implies.", "",
+    lines += _calibration_lines(c.get("calibration", []))
+    lines += _realistic_rate_lines(c.get("rates_realistic", []))
+    lines += ["", "## Joint GW + short-GRB rates under the paper's assumptions", "",
+              "The calibrated jets and their R0 (Gpc^-3 yr^-1), but the paper's budget (lensing alone), "
+              "detectors always on and every joint event counted as a siren (no host step): the "
+              "numbers to set beside the table above. Years for sigma(H0)/H0 = 1% (0.5%), analysed "
+              "with the inclination prior the jet implies.", "",
               "| network | jet | instrument | R0 | GW /yr | GRB in view /yr | joint /yr | z 10/50/90% | "
               "iota 50/90% [deg] | events for 1% | years to 1% | years to 0.5% |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += _iota_by_z_lines(c["rates"])
     for e in c["rates"]:
         zq = "/".join(f"{x:.2f}" for x in e["z_quantiles"].values())
         iq = "/".join(f"{e['iota_quantiles_deg'][q]:.1f}" for q in ("0.5", "0.9"))
