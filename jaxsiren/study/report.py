@@ -78,9 +78,9 @@ class Settings:
         # The marginalised comparison needs 9x9 Fisher and Schur programs per network (~5 s of
         # a cold smoke run, which sits at its 60 s budget): the full run only.
         self.marginalised_configs = () if fast else PAPER_CONFIGS
-        # A GRB-selected catalog draws ~5,600 sources per event (acceptance 1.8e-4): 100
-        # events cost ~6 s of a smoke run, 40 about 2.5 s.
-        self.jet_catalog_events = 40 if fast else self.n_events
+        # A GRB-selected catalog draws ~11,000 sources per event (acceptance 9e-5 with GBM's
+        # 64 ms threshold): 25 events in a smoke run draw what 40 did at the 1 s threshold.
+        self.jet_catalog_events = 25 if fast else self.n_events
         self.sky_events = 0 if fast else 500  # per network and duty cycle; 0: none
         self.sky_duty_cycles = (None, REALISTIC_DUTY_CYCLE)
         # The report embeds the PNGs; the PDFs (for a paper) cost 2 s of a smoke run.
