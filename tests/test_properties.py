@@ -215,13 +215,19 @@ def test_any_nuisance_block_gives_a_finite_marginal_or_one_error(rows):
     # marginal_fisher of a symmetric 4x4 built from any float64 entries: one clear error
     # for what is not finite; else no NaN, whatever the block (indefinite, singular, zero).
     a = np.array([list(r) + [0.0] for r in rows], dtype=float)
-    f = 0.5 * (a + a.T)
+    f = 0.5 * a + 0.5 * a.T  # halves first: a + a.T overflows for entries near float64 max
     if not np.all(np.isfinite(f)):
         with pytest.raises(ValueError, match="fim must be finite"):
             js.marginal_fisher(f, ("a", "b", "dl", "v"), keep=("dl", "v"))
         return
     if np.max(np.abs(f)) > 1e150:
         return  # beyond the products' range (above)
+    pivots = np.abs(np.diag(f)[:2])
+    pivots = pivots[pivots > 0]
+    # The Schur complement itself, F_kn^2 / F_nn, leaves float64's range (in logs: the
+    # quotient would overflow).
+    if pivots.size and 2 * np.log(np.max(np.abs(f))) - np.log(np.min(pivots)) > np.log(1e300):
+        return
     m = js.marginal_fisher(f, ("a", "b", "dl", "v"), keep=("dl", "v"))
     assert np.all(np.isfinite(np.asarray(m.fim)))
 
