@@ -305,7 +305,9 @@ def test_catalog_needs_a_grb_and_records_the_fisher(cosmo, net_etce, joint):
 
 
 def test_rates_cli_json(capsys, joint):
-    """`jaxsiren rates --json` prints the documented keys; bad input is one clear error."""
+    """`jaxsiren rates --json` prints the documented keys, the host step's among them (BAT:
+    its arcminutes need no GW sky area, whose Fisher program `tests/test_host.py` compiles);
+    bad input is one clear error."""
     import json
 
     from jaxsiren import cli
@@ -316,16 +318,22 @@ def test_rates_cli_json(capsys, joint):
         "--network",
         "ET+CE",
         "--instrument",
-        "Fermi-GBM",
+        "Swift-BAT",
         "--n-sources",
         "512",
         "--json",
     ]
     assert cli.main(argv) == 0
     out = json.loads(capsys.readouterr().out)
-    for key in ("joint_rate_per_yr", "years_to_1pct_H0", "z_quantiles", "iota_quantiles_deg"):
+    for key in (
+        "joint_rate_per_yr",
+        "years_to_1pct_H0",
+        "z_quantiles",
+        "iota_quantiles_deg",
+        "host_rate_per_yr",
+    ):
         assert key in out
-    assert out["joint_rate_per_yr"] > 0 and out["years_to_1pct_H0"] > 0
+    assert out["joint_rate_per_yr"] > out["host_rate_per_yr"] > 0 and out["years_to_1pct_H0"] > 0
     assert cli.main(["--no-compile-cache", "rates", "--instrument", "INTEGRAL"]) == 2
     assert "instrument must be one of" in capsys.readouterr().err
 
