@@ -53,6 +53,28 @@ def count_compiles():
     return counting
 
 
+def _central_differences(f, x0, rel_step):
+    """Central differences of a scalar f at x0, one input at a time, each with the step
+    rel_step x |x0_i|: the finite-difference gradient every autodiff check compares to."""
+    import numpy as np
+
+    x0 = np.asarray(x0, dtype=float)
+    out = np.empty_like(x0)
+    for i in range(x0.size):
+        h = rel_step * abs(x0[i])
+        up, down = x0.copy(), x0.copy()
+        up[i] += h
+        down[i] -= h
+        out[i] = (float(f(up)) - float(f(down))) / (2 * h)
+    return out
+
+
+@pytest.fixture(scope="session")
+def central_differences():
+    """`_central_differences(f, x0, rel_step)` for the gradient tests."""
+    return _central_differences
+
+
 @pytest.fixture(scope="session")
 def cosmo():
     import jaxsiren as js

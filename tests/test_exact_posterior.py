@@ -236,7 +236,7 @@ def test_fisher_validity_marks_where_the_gaussian_fails(source):
     assert float(r0) == 1.0 and np.isinf(float(e0))
 
 
-def test_gradient_through_the_fisher_block(source):
+def test_gradient_through_the_fisher_block(source, central_differences):
     # d sigma / d(F_dd, F_dv, F_vv, v) of method "exact" by autodiff against central
     # differences. At v = 0.9 the block is nearly singular (det / (F_dd F_vv) = 2.7e-3), so
     # sigma is steep in its entries: central differences' truncation error, measured, is
@@ -252,10 +252,5 @@ def test_gradient_through_the_fisher_block(source):
 
     x0 = np.array([fim[0, 0], fim[0, 1], fim[1, 1], 0.9])
     grad = np.asarray(jax.grad(sd)(jnp.asarray(x0)))
-    for i in range(4):
-        h = 1e-6 * abs(x0[i])
-        up, dn = x0.copy(), x0.copy()
-        up[i] += h
-        dn[i] -= h
-        fd = (float(sd(jnp.asarray(up))) - float(sd(jnp.asarray(dn)))) / (2 * h)
-        assert grad[i] == pytest.approx(fd, rel=1e-6), i
+    fd = central_differences(lambda x: sd(jnp.asarray(x)), x0, 1e-6)
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-12)

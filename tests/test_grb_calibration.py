@@ -43,7 +43,7 @@ def test_sky_rate_quadrature_converges(name):
         assert base == pytest.approx(dense, rel=5e-3)
 
 
-def test_sky_rate_gradients_against_finite_differences():
+def test_sky_rate_gradients_against_finite_differences(central_differences):
     """d rate / d(theta_c, l_core, R0) by autodiff against central differences. Steps: 1e-4
     relative in each input, where the rate's third derivative (smooth in each) leaves a
     truncation error ~1e-8 relative and float64 round-off ~1e-12/1e-4; 1e-5 covers both."""
@@ -55,13 +55,7 @@ def test_sky_rate_gradients_against_finite_differences():
 
     x0 = np.array([j.theta_c, j.l_core, 163.5])
     grad = np.asarray(jax.grad(f)(jax.numpy.asarray(x0)))
-    for i in range(3):
-        h = 1e-4 * x0[i]
-        up, down = x0.copy(), x0.copy()
-        up[i] += h
-        down[i] -= h
-        fd = (float(f(up)) - float(f(down))) / (2 * h)
-        assert grad[i] == pytest.approx(fd, rel=1e-5)
+    np.testing.assert_allclose(grad, central_differences(f, x0, 1e-4), rtol=1e-5)
 
 
 @pytest.mark.parametrize("name", sorted(counterpart.JETS))

@@ -45,7 +45,7 @@ def test_host_odds_limits():
         assert np.all((np.asarray(x) >= 0) & (np.asarray(x) <= 1))
 
 
-def test_host_odds_gradients_against_finite_differences():
+def test_host_odds_gradients_against_finite_differences(central_differences):
     """d P(redshift) / d(search area, kilonova magnitude, host magnitude, d_L, Omega_GW)
     against central differences: smooth compositions of Phi and a logistic, steps 1e-5
     relative (truncation ~1e-10, round-off ~1e-11); 1e-6 relative covers both."""
@@ -56,13 +56,7 @@ def test_host_odds_gradients_against_finite_differences():
 
     x0 = np.array([10.0, -16.0, -20.5, 800.0, 7.0])
     grad = np.asarray(jax.grad(f)(jnp.asarray(x0)))
-    for i in range(5):
-        h = 1e-5 * abs(x0[i])
-        up, down = x0.copy(), x0.copy()
-        up[i] += h
-        down[i] -= h
-        fd = (float(f(up)) - float(f(down))) / (2 * h)
-        assert grad[i] == pytest.approx(fd, rel=1e-6, abs=1e-12)
+    np.testing.assert_allclose(grad, central_differences(f, x0, 1e-5), rtol=1e-6, atol=1e-12)
 
 
 def test_swift_redshift_fraction_against_the_observed():

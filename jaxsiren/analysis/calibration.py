@@ -62,27 +62,27 @@ class Observed:
     source: str
 
 
-OBSERVED = {
-    "L_iso(GRB 170817A) [erg/s]": Observed(
+OBSERVED = {o.name: o for o in (
+    Observed(
         "L_iso(GRB 170817A) [erg/s]", GRB170817A_L_ISO, 0.6 / 1.6,
         "(1.6 +- 0.6)e47 erg/s, 64 ms peak, 1 keV-10 MeV: Goldstein et al. 2017, ApJL 848, L14",
     ),
-    "E_p(GRB 170817A) [keV]": Observed(
+    Observed(
         "E_p(GRB 170817A) [keV]", GRB170817A_E_PEAK_KEV, 62.0 / 185.0,
         "185 +- 62 keV, main pulse: Goldstein et al. 2017",
     ),
-    "Fermi-GBM short GRBs [1/yr]": Observed(
+    Observed(
         "Fermi-GBM short GRBs [1/yr]", 2356 / 10.0 * 0.17, 0.15,
         "2,356 GRBs in 10 yr (von Kienlin et al. 2020, ApJ 893, 46) [A], ~17% with T90 < 2 s "
         "[S]; error 15%: our assumption for the short fraction",
     ),
-    "Swift-BAT short GRBs [1/yr]": Observed(
+    Observed(
         "Swift-BAT short GRBs [1/yr]", 476 / 5.006 * 0.09, 0.15,
         "476 GRBs from 2004 Dec 19 to 2009 Dec 21, 8% short and 2% short with extended "
         "emission (Sakamoto et al. 2011, ApJS 195, 2) [A]: 9% +- 15% (our reading)",
     ),
-}  # fmt: skip
-"""The observations every calibrated preset must reproduce."""
+)}  # fmt: skip
+"""The observations every calibrated preset must reproduce, by name."""
 
 RATE_INSTRUMENTS = {"Fermi-GBM short GRBs [1/yr]": "Fermi-GBM", "Swift-BAT short GRBs [1/yr]": "Swift-BAT"}
 BNS_FRACTION = 0.8
@@ -295,7 +295,7 @@ def calibrate(
     target = {k: math.log(o.value * (bns_fraction if k in RATE_INSTRUMENTS else 1.0)) for k, o in obs.items()}
     sigma = jnp.array([obs[k].sigma_ln for k in keys])
     args = (jnp.array([target[k] for k in keys]), sigma, cosmo, population)
-    residuals, model = _programs(family)
+    residuals = _residuals(family)
     y0 = jnp.array([p.start for p in fam.parameters])
     sol = optx.least_squares(
         residuals, optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8), y0, args, max_steps=max_steps, throw=False
@@ -305,8 +305,11 @@ def calibrate(
     r = np.asarray(residuals(y, args))
     jac = np.asarray(jax.jacfwd(residuals)(y, args))
     cov = np.linalg.inv(jac.T @ jac)
-    jm = np.asarray(jax.jacfwd(model)(y, args))
-    m = np.asarray(model(y, args))
+    # The observations' rows are (ln model - ln target) / sigma: the model and its Jacobian
+    # are those rows times sigma, not a second evaluation.
+    n_obs, s = len(keys), np.asarray(sigma)
+    m = r[:n_obs] * s + np.asarray(args[0])
+    jm = jac[:n_obs] * s[:, None]
     sig_m = np.sqrt(np.einsum("ij,jk,ik->i", jm, cov, jm))
     chi2 = float(np.sum(r**2))
     dof = len(r) - len(names)
@@ -346,8 +349,8 @@ def _unpack(fam: Family, y):
 
 
 @functools.cache
-def _programs(family: str):
-    """(residuals, model) of a family as functions of (y, args): one pair per family, so a
+def _residuals(family: str):
+    """The whitened residuals of a family as a function of (y, args): one per family, so a
     second fit (other targets, cosmology or population) reuses the compiled programs."""
     fam = FAMILIES[family]
     keys = list(OBSERVED)
@@ -356,17 +359,14 @@ def _programs(family: str):
     width = np.array([p.prior[1] for _, p in with_prior])
     index = np.array([i for i, _ in with_prior])
 
-    def model(y, args):
-        _, _, cosmo, population = args
+    def residuals(y, args):
+        target, sigma, cosmo, population = args
         jet, r0 = _unpack(fam, y)
         m = model_values(jet, r0, cosmo, population)
-        return jnp.stack([m[k] for k in keys])
+        model = jnp.stack([m[k] for k in keys])
+        return jnp.concatenate([(model - target) / sigma, (y[index] - mean) / width])
 
-    def residuals(y, args):
-        target, sigma = args[:2]
-        return jnp.concatenate([(model(y, args) - target) / sigma, (y[index] - mean) / width])
-
-    return residuals, model
+    return residuals
 
 
 def ratio_range(obs: dict | None = None) -> tuple[float, float]:

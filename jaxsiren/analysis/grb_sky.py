@@ -24,7 +24,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
-from jaxsiren._quadrature import gauss_legendre
+from jaxsiren._quadrature import gauss_legendre, isotropic_inclination_rule
 from jaxsiren.cosmology import Cosmology, luminosity_distance
 from jaxsiren.sirens.counterpart import DEFAULT_FLUX_TAU, Instrument, Jet, detection_probability
 from jaxsiren.sirens.host import HostModel, host_odds
@@ -42,12 +42,10 @@ def burst_fraction(
     """Fraction of isotropically oriented bursts at redshift `z` that trigger `inst` (not
     times its sky fraction and duty cycle): the inner integral of the module docstring."""
     z = jnp.asarray(z, dtype=float)
-    theta = jnp.linspace(0.0, jnp.pi / 2, n_theta)
-    h = theta[1] - theta[0]
-    trap = jnp.full(n_theta, h).at[jnp.array([0, -1])].multiply(0.5)
+    theta, w = isotropic_inclination_rule(n_theta)
     dl = luminosity_distance(cosmo, z)
     p = detection_probability(jet, inst, z[..., None], dl[..., None], jnp.cos(theta), tau=tau, in_view=False)
-    return jnp.sum(trap * jnp.sin(theta) * p, -1)
+    return jnp.sum(w * p, -1)
 
 
 def grb_sky_rate(

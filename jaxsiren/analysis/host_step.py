@@ -34,7 +34,7 @@ from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
 from jaxsiren.sirens.counterpart import Instrument
 from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative
-from jaxsiren.sirens.host import HostModel, host_odds
+from jaxsiren.sirens.host import HostModel, host_odds, search_probability
 
 HOST_SOURCES = 1024
 """Joint events resampled for the host step: the host fraction's Monte Carlo error is
@@ -94,8 +94,7 @@ def _odds_and_errors(host, inst, budget, cosmo, z, dl, omega, sigma_inst, scale)
 
 def needs_gw_area(host: HostModel, inst: Instrument) -> bool:
     """Whether the GW sky area can change the host odds (module docstring)."""
-    tiled = 1.0 / (1.0 + (inst.localisation_deg2 / float(host.search_area_deg2)) ** float(host.search_slope))
-    return bool(1.0 - tiled > _SEARCH_CERTAIN)
+    return bool(1.0 - float(search_probability(host, inst.localisation_deg2)) > _SEARCH_CERTAIN)
 
 
 def host_step(

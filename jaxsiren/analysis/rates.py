@@ -30,17 +30,19 @@ import numpy as np
 from jaxsiren._checks import require_x64
 from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
+from jaxsiren._quadrature import isotropic_inclination_rule
 from jaxsiren.analysis.host_step import HOST_SOURCES, HostYield, host_step
 from jaxsiren.analysis.inference import cosmology_fisher
 from jaxsiren.analysis.selection import (
     GWSelection,
     _check_selection,
     gw_selection,
+    observing_masks,
     observing_states,
     snr_at,
 )
 from jaxsiren.cosmology import Cosmology
-from jaxsiren.gw.duty_cycle import cycled, on_states
+from jaxsiren.gw.duty_cycle import cycled
 from jaxsiren.gw.fisher import invert_fisher, polarisation_fisher
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
@@ -244,10 +246,7 @@ def joint_rates(
     _, key_iota = jax.random.split(key)
     params, z, r = selection.params, selection.z, selection.weight
     quad, prob = observing_states(network, selection.quad)
-    iota = jnp.linspace(0.0, jnp.pi / 2, N_IOTA)
-    trap = np.full(N_IOTA, float(iota[1] - iota[0]))
-    trap[[0, -1]] *= 0.5
-    w = jnp.asarray(trap) * jnp.sin(iota)  # isotropic density on [0, pi/2], integrates to 1
+    iota, w = (jnp.asarray(x) for x in isotropic_inclination_rule(N_IOTA))
     # Blocks of sources bound the (S, block, N_IOTA) grids in memory; one compiled program.
     block = max(64, _SOURCE_BLOCK >> int(np.ceil(np.log2(len(prob)))))
     pad = -n_sources % block
@@ -305,7 +304,7 @@ def joint_rates(
     sigma_h0 = sigma_h0_of(err.sigma)
     found = None
     if host is not None:
-        masks = on_states(network)[on_states(network).sum(-1) > 0] if cycled(network) else None
+        masks = observing_masks(network)[0] if cycled(network) else None
         found = host_step(
             jax.random.fold_in(key, 11), events=ev, z=z[hit], weight=w_src[hit],
             state_mask=None if masks is None else masks[state], sigma_inst=np.asarray(err.sigma),

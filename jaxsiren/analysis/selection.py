@@ -36,16 +36,22 @@ def snr_quadratic(params, net: Network, **kw):
     return np.asarray(plus), 4.0 * np.asarray(cross)
 
 
+def observing_masks(net: Network) -> tuple[np.ndarray, np.ndarray]:
+    """(S, n_det) 0/1 masks of the on/off states with a detector on and their probabilities
+    (S,): `on_states` less the state with none on (nothing detected, left out as in the
+    forecast). Without duty cycles: one state, all on."""
+    masks = on_states(net)
+    seen = masks.sum(-1) > 0
+    return masks[seen], np.asarray(state_probabilities(net))[seen]
+
+
 def observing_states(net: Network, quad) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
     """(A, B) of each source in each on/off state with a detector on, (S, n) each, and the
     states' probabilities (S,), from per-detector `quad` ((n, n_det) each; `snr_quadratic`
     with ``per_detector=True``). Without duty cycles: the network's (A, B), S = 1."""
     if not cycled(net):
         return tuple(np.asarray(x)[None] for x in quad), np.ones(1)
-    masks = on_states(net)
-    seen = masks.sum(-1) > 0  # none on: nothing detected, left out (as in the forecast)
-    masks = masks[seen]
-    prob = np.asarray(state_probabilities(net))[seen]
+    masks, prob = observing_masks(net)
     return tuple(masks @ np.asarray(x).T for x in quad), prob
 
 
@@ -144,6 +150,7 @@ __all__ = [
     "Z_TILT",
     "GWSelection",
     "gw_selection",
+    "observing_masks",
     "observing_states",
     "snr_at",
     "snr_quadratic",

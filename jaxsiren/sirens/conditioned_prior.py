@@ -82,10 +82,6 @@ class RedshiftBinnedPrior:
         mix = (1.0 - t[..., None]) * lo + t[..., None] * hi
         return np.log(np.maximum(mix, 1e-300))
 
-    def prior_at(self, z: float) -> TabulatedPrior:
-        """The prior of an event at redshift `z`."""
-        return self.priors[int(redshift_bin(z))]
-
     def distance_error(self, fim, dl, v, z) -> DistanceError:
         """`distance_error` of each event with its redshift bin's prior (one call per bin)."""
         fim, dl, v, z = (np.asarray(x) for x in (fim, dl, v, z))

@@ -114,12 +114,18 @@ def distance_modulus(dl_mpc) -> Float[Array, "*n"]:
     return 5.0 * jnp.log10(jnp.asarray(dl_mpc, dtype=float)) + 25.0
 
 
+def search_probability(model: HostModel, area_deg2) -> Float[Array, "*n"]:
+    """Probability that the optical search covers a localisation of `area_deg2` [deg^2]:
+    [1 + (Omega/Omega_s)^k]^-1 (module docstring)."""
+    return 1.0 / (1.0 + (jnp.asarray(area_deg2) / model.search_area_deg2) ** model.search_slope)
+
+
 def host_odds(model: HostModel, inst: Instrument, dl_mpc, omega_gw_deg2) -> HostOdds:
     """`HostOdds` of events at distance `dl_mpc` [Mpc] with GW 90% areas `omega_gw_deg2`
     [deg^2] (inf: no GW localisation) whose burst `inst` detected (module docstring)."""
     mu = distance_modulus(dl_mpc)
     area = combined_area(omega_gw_deg2, inst.localisation_deg2)
-    tiled = 1.0 / (1.0 + (area / model.search_area_deg2) ** model.search_slope)
+    tiled = search_probability(model, area)
     bright = ndtr((model.search_depth_mag - model.kilonova_abs_mag - mu) / model.mag_scatter)
     localised = 1.0 - (1.0 - inst.xray_followup) * (1.0 - tiled * bright)
     host = localised * model.association
@@ -130,6 +136,7 @@ def host_odds(model: HostModel, inst: Instrument, dl_mpc, omega_gw_deg2) -> Host
 
 __all__ = [
     "SWIFT_REDSHIFT_FRACTION",
+    "search_probability",
     "HostModel",
     "HostOdds",
     "combined_area",
