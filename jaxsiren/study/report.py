@@ -58,8 +58,8 @@ class Settings:
         self.rate_cases = RATE_CASES[-4:-2] if fast else RATE_CASES  # fast: ET+CE, power-law jet
         # The realistic rates (duty-cycled networks: 2^5 detector states on ET+CE, a program
         # per instrument, and GBM's 9x9 Fisher for its host step) and the jets' calibration
-        # table (a sky-rate program per jet and instrument) cost ~35 s of a cold smoke run,
-        # which sits at its 60 s budget: the full run only.
+        # table (a sky-rate program per jet and instrument) compile more programs than the
+        # smoke run's budget holds: the full run only (benchmarks/README.md has the cost).
         self.realistic_rate_cases = () if fast else REALISTIC_RATE_CASES
         self.calibration_table = not fast
         # 2^5 detector states make a duty-cycled source 32x the grid of an always-on one:
@@ -79,7 +79,7 @@ class Settings:
         # a cold smoke run, which sits at its 60 s budget): the full run only.
         self.marginalised_configs = () if fast else PAPER_CONFIGS
         # A GRB-selected catalog draws ~11,000 sources per event (acceptance 9e-5 with GBM's
-        # 64 ms threshold): 25 events in a smoke run draw what 40 did at the 1 s threshold.
+        # 64 ms threshold): 25 events in a smoke run, ~2.7e5 draws.
         self.jet_catalog_events = 25 if fast else self.n_events
         self.sky_events = 0 if fast else 500  # per network and duty cycle; 0: none
         self.sky_duty_cycles = (None, REALISTIC_DUTY_CYCLE)
