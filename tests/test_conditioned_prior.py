@@ -135,3 +135,24 @@ def test_noisy_catalogs_recover_h0_within_their_monte_carlo_error(joint):
         shifts = np.asarray(m) - 1.0
         inside = abs(shifts.mean()) <= 2.0 * shifts.std(ddof=1) / np.sqrt(len(shifts))
         assert inside == (name == "conditioned"), (name, shifts.mean(), shifts.std())
+
+
+def test_implied_prior_catalog_analyses_each_event_with_its_redshift_prior(joint):
+    """A GRB-selected catalog with prior "implied" gives each event the d_L error of its own
+    redshift bin's prior (checked one event at a time against `distance_error`), not the
+    pooled one's."""
+    from jaxsiren.sirens.distance_errors import distance_error
+    from jaxsiren.study import pipeline
+
+    cat = pipeline.simulate(CFG.replace(n_events=12), implied=joint)
+    pz = joint.prior_by_z
+    fim = np.stack([np.stack([cat.fisher_dl_dl, cat.fisher_dl_v], -1),
+                    np.stack([cat.fisher_dl_v, cat.fisher_v_v], -1)], -2)  # fmt: skip
+    own, pooled = [], []
+    for n in range(len(cat.z)):
+        args = fim[n : n + 1], cat.dl[n : n + 1], cat.v[n : n + 1]
+        own.append(float(distance_error(*args, pz.priors[redshift_bin(cat.z[n])]).sigma[0]))
+        pooled.append(float(distance_error(*args, joint.prior).sigma[0]))
+    # The same function on the same block: equal to rounding (batched against one at a time).
+    np.testing.assert_allclose(cat.sigma_inst, own, rtol=1e-10)
+    assert np.max(np.abs(np.asarray(own) / np.asarray(pooled) - 1.0)) > 1e-3

@@ -23,6 +23,7 @@ from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, 
 from jaxsiren.gw.localisation import SKY, sky_area
 from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.conditioned_prior import RedshiftBinnedPrior
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
 from jaxsiren.sirens.distance_errors import distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative, sigma_dl_0, total_error
@@ -210,7 +211,7 @@ def simulate_catalog(
     *,
     network: Network,
     population: Population,
-    prior: Prior,
+    prior: Prior | RedshiftBinnedPrior,
     cosmo: Cosmology,
     snr_threshold: float,
     n_events: int = 1000,
@@ -228,7 +229,8 @@ def simulate_catalog(
 ) -> Catalog:
     """Draw sources until exactly `n_events` pass `snr_threshold`; errors and mock data for each.
 
-    `prior` is the counterpart's prior used in the analysis, and `method` how the d_L
+    `prior` is the counterpart's prior used in the analysis (a `RedshiftBinnedPrior`:
+    each event with its redshift's, `inclination` then required), and `method` how the d_L
     error follows (`distance_error`; "exact" with a d_L prior uniform in comoving volume
     of `cosmo`); `inclination` the
     distribution the true v is drawn from (default: `prior`). The catalog depends on the
@@ -241,10 +243,11 @@ def simulate_catalog(
     `counterpart` = (jet, instrument): a source is kept only if its GRB is also detected,
     a Bernoulli draw with `detection_probability` (in view included) per source; draw
     the true v isotropically (`inclination=FlatPrior()`) and analyse with the prior the
-    jet implies (`joint_rates(...).prior`). `nuisance_prior`: None is the paper's
-    Fisher ((d_L, v), every other parameter known); a dict marginalises the full 9x9
-    Fisher onto (d_L, v) with those Gaussian prior widths (`marginal_fisher`; 0 = known,
-    absent or inf = free). The metadata records both. `error_budget` (default: the
+    jet implies for GRB-selected events at each one's redshift
+    (`joint_rates(...).prior_by_z`). `nuisance_prior`: None is the paper's Fisher ((d_L,
+    v), every other parameter known); a dict marginalises the full 9x9 Fisher onto (d_L,
+    v) with those Gaussian prior widths (`marginal_fisher`; 0 = known, absent or inf =
+    free). The metadata records both. `error_budget` (default: the
     paper's, lensing alone) adds its terms to each event's sigma_tot, and so to d_obs.
 
     Detectors with a `duty_cycle` observe each source independently, drawn from the key
@@ -268,7 +271,10 @@ def simulate_catalog(
         )
     if not snr_threshold > 0:
         raise ValueError(f"snr_threshold must be > 0, got {snr_threshold}")
-    inclination = prior if inclination is None else inclination
+    if inclination is None:
+        if isinstance(prior, RedshiftBinnedPrior):
+            raise ValueError("inclination: with a RedshiftBinnedPrior, give the distribution v is drawn from")
+        inclination = prior
     key_src, key_obs = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
     key_grb, key_duty = jax.random.fold_in(key, 2), jax.random.fold_in(key, 3)
     duty = bool(cycled(network))
@@ -320,7 +326,11 @@ def simulate_catalog(
     # source-frame time of the catalog's cosmology (our assumption: the analyst's prior,
     # not the population's own redshift distribution).
     dprior = DistancePrior.comoving(cosmo) if method == "exact" else None
-    err = distance_error(fim, params.dl, params.v, prior, method, distance_prior=dprior, devices=devices)
+    kw = dict(distance_prior=dprior, devices=devices)
+    if isinstance(prior, RedshiftBinnedPrior):  # each event with its redshift's prior
+        err = prior.distance_error(fim, params.dl, params.v, src.z, method, **kw)
+    else:
+        err = distance_error(fim, params.dl, params.v, prior, method, **kw)
     budget = ErrorBudget() if error_budget is None else error_budget
     sigma_0, s_lens, s_pv, s_z, s_tot, d_obs = _observe(
         key_obs, index, src.z, params.dl, np.asarray(err.sigma), rho, cosmo, budget

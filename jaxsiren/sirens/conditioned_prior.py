@@ -82,15 +82,16 @@ class RedshiftBinnedPrior:
         mix = (1.0 - t[..., None]) * lo + t[..., None] * hi
         return np.log(np.maximum(mix, 1e-300))
 
-    def distance_error(self, fim, dl, v, z) -> DistanceError:
-        """`distance_error` of each event with its redshift bin's prior (one call per bin)."""
+    def distance_error(self, fim, dl, v, z, method: str = "posterior", **kw) -> DistanceError:
+        """`distance_error` of each event with its redshift bin's prior (one call per bin);
+        `method` and the keywords (``distance_prior``, ``devices``, ...) as there."""
         fim, dl, v, z = (np.asarray(x) for x in (fim, dl, v, z))
         k = redshift_bin(z)
         sigma, bias = np.zeros(z.shape), np.zeros(z.shape)
         singular = np.zeros(z.shape, bool)
         for b in np.unique(k):
             idx = np.nonzero(k == b)[0]
-            err = distance_error(fim[idx], dl[idx], v[idx], self.priors[b])
+            err = distance_error(fim[idx], dl[idx], v[idx], self.priors[b], method, **kw)
             sigma[idx], bias[idx], singular[idx] = (
                 np.asarray(x) for x in (err.sigma, err.bias, err.singular)
             )

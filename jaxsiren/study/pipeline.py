@@ -129,16 +129,16 @@ def _simulation_arguments(cfg: Configuration, batch_size: int | None, implied=No
     """`simulate_catalog`'s keyword arguments for a configuration (all but key and size).
 
     With a jet and an instrument, sources are drawn isotropically and kept if GW and GRB
-    are both detected; prior "implied" analyses them with the inclination prior the jet
-    implies for such events (`joint_rates_of`, or `implied` if the caller has them), any
-    other prior with that prior.
+    are both detected; prior "implied" analyses each with the inclination prior the jet
+    implies for such events at its redshift (`JointRates.prior_by_z` of `joint_rates_of`,
+    or of `implied` if the caller has them), any other prior with that prior.
     """
     pair = counterpart_of(cfg)
     if pair is None:
         analysis, drawn = priors_of(cfg)
     elif cfg.prior == "implied":
         rates = joint_rates_of(cfg, cfg.implied_prior_sources) if implied is None else implied
-        analysis, drawn = rates.prior, FlatPrior()
+        analysis, drawn = rates.prior_by_z, FlatPrior()
     else:
         analysis, drawn = priors_of(cfg)[0], FlatPrior()
     return dict(
