@@ -8,8 +8,8 @@ Layout, in the order data flows (each imports only from those before it; the
 import-linter contracts in pyproject.toml hold this): `constants`; `cosmology` and
 `gw` (noise, detectors, waveform, network, Fisher); `sirens` (priors, counterparts,
 populations, catalogs, streams); `analysis` (inference, GP, the GRB sky and the jets
-calibrated on it, joint rates); `study` (configurations, design, the paper's pipeline and
-report); `cli` (the command).
+calibrated on it, joint rates, the selection term of a GRB-selected sample); `study`
+(configurations, design, the paper's pipeline and report); `cli` (the command).
 Private helpers: `_checks`, `_chunks` (batching and sharding), `_compile`, `_io`,
 `_quadrature`.
 
@@ -28,6 +28,7 @@ _PUBLIC = {
     "jaxsiren.analysis.grb_sky": ("grb_sky_rate",),
     "jaxsiren.analysis.inference": ("cosmology_fisher", "fisher_sigmas", "sample_posterior"),
     "jaxsiren.analysis.rates": ("JointEvents", "JointRates", "joint_rates"),
+    "jaxsiren.analysis.redshift_selection": ("RedshiftSelection", "redshift_selection"),
     "jaxsiren.analysis.selection": ("GWSelection", "gw_selection"),
     "jaxsiren.sirens.conditioned_prior": ("RedshiftBinnedPrior",),
     "jaxsiren.sirens.host": ("HostModel", "host_odds"),

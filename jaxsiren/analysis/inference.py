@@ -10,6 +10,9 @@ sigma_n. Likelihood $\ln L = -\frac12 \sum_n [(d_{obs,n} - d_L(z_n; p))/\sigma_n
   (default H0 in [20, 150] km/s/Mpc, Om in [0.01, 0.99], w0 in [-3, 1], wa in [-5, 5]),
   started from the maximum posterior found with optimistix, several chains by vmap, with
   rank-normalised split R-hat and ESS from blackjax.diagnostics.
+* `selection=` in both (a `jaxsiren.analysis.redshift_selection.RedshiftSelection`): a GW +
+  GRB-selected sample's likelihood gains sum_n ln p(z_n | detected, theta), normalised by
+  the selection alpha(theta) (that module's docstring).
 """
 
 import functools
@@ -61,11 +64,18 @@ def _check_names(cosmo, names):
     return names
 
 
-def cosmology_fisher(cosmo: Cosmology, z, sigma, params=("H0", "Om")) -> jax.Array:
-    """Fisher matrix (k, k) of distance data at redshifts `z` with errors `sigma` [Mpc]."""
+def cosmology_fisher(cosmo: Cosmology, z, sigma, params=("H0", "Om"), *, selection=None) -> jax.Array:
+    """Fisher matrix (k, k) of distance data at redshifts `z` with errors `sigma` [Mpc].
+
+    `selection` (a `jaxsiren.analysis.redshift_selection.RedshiftSelection`): add the
+    expected information of the events' redshifts in a sample so selected,
+    ``selection.fisher(cosmo, params, len(z))``."""
     require_x64("jaxsiren.cosmology_fisher")
     names = _check_names(cosmo, params)
-    return _cosmology_fisher(as_traced(cosmo), z, sigma, names)
+    fim = _cosmology_fisher(as_traced(cosmo), z, sigma, names)
+    if selection is not None:
+        fim = fim + selection.fisher(cosmo, names, int(np.shape(z)[0]))
+    return fim
 
 
 @jit
@@ -271,12 +281,16 @@ def distance_model(z) -> DistanceModel:
     )
 
 
-def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma):
+def _log_posterior(values, cosmo, names, bounds, dl_fn, d_obs, sigma, selection=None):
     lo, hi = bounds[:, 0], bounds[:, 1]
     inside = jnp.all((values > lo) & (values < hi))
     safe = jnp.clip(values, lo, hi)  # finite gradients outside; the -inf rejects the point
-    r = (d_obs - dl_fn(with_values(cosmo, names, safe))) / sigma
-    return jnp.where(inside, -0.5 * jnp.sum(r**2), -jnp.inf)
+    at = with_values(cosmo, names, safe)
+    dl = dl_fn(at)
+    log_l = -0.5 * jnp.sum(((d_obs - dl) / sigma) ** 2)
+    if selection is not None:  # (RedshiftSelection, SelectedRedshifts)
+        log_l = log_l + selection[0].log_likelihood(at, selection[1], dl)
+    return jnp.where(inside, log_l, -jnp.inf)
 
 
 def nuts_chains(logdensity, warm_keys, sample_keys, starts, n_warmup, n_samples, *, dense_mass, vectorized):
@@ -309,12 +323,15 @@ def nuts_chains(logdensity, warm_keys, sample_keys, starts, n_warmup, n_samples,
 
 
 @jit  # with the CPU options: 2.9 -> 2.1 s to compile, 0.80 -> 0.58 s to run (fast run's sizes)
-def _run_nuts(key, cosmo, bounds, dl_fn, d_obs, sigma, *, names, n_chains, n_warmup, n_samples, vectorized):
+def _run_nuts(
+    key, cosmo, bounds, dl_fn, d_obs, sigma, selection, *, names, n_chains, n_warmup, n_samples, vectorized
+):
     import optimistix as optx  # here, not at import: 0.12 s of `import jaxsiren`
 
     logdensity = functools.partial(
-        _log_posterior, cosmo=cosmo, names=names, bounds=bounds, dl_fn=dl_fn, d_obs=d_obs, sigma=sigma
-    )
+        _log_posterior, cosmo=cosmo, names=names, bounds=bounds, dl_fn=dl_fn, d_obs=d_obs, sigma=sigma,
+        selection=selection,
+    )  # fmt: skip
     x0 = cosmology_values(cosmo, names)
     solver = optx.BFGS(rtol=1e-10, atol=1e-10)
     sol = optx.minimise(lambda x, _: -logdensity(x), solver, x0, max_steps=500, throw=False)
@@ -360,9 +377,13 @@ def sample_posterior(
     n_warmup: int = 1000,
     n_samples: int = 2000,
     chain_method: str = "sequential",
+    selection=None,
 ) -> Posterior:
     """NUTS posterior of `params` of `cosmo` (its other fields fixed) given distance data.
 
+    `selection` (a `jaxsiren.analysis.redshift_selection.RedshiftSelection`): the
+    likelihood of a GW + GRB-selected sample gains the selection term
+    sum_n ln p(z_n | detected, theta), whose normalisation is alpha(theta).
     `cosmo` sets the fiducial values (the optimiser's start) and the fixed parameters.
     Flat priors on `bounds` (default `PRIOR_BOUNDS`). `chain_method` is "sequential"
     (lax.map, the default: 2.7x faster in run time and 2.8x in ESS/s on this CPU,
@@ -385,6 +406,7 @@ def sample_posterior(
         distance_model(z),
         jnp.asarray(d_obs, dtype=float),
         jnp.asarray(sigma, dtype=float),
+        None if selection is None else (selection, selection.events(z)),
         names=names,
         n_chains=int(n_chains),
         n_warmup=int(n_warmup),

@@ -12,6 +12,7 @@ import jax
 
 from jaxsiren.analysis.host_step import HOST_SOURCES
 from jaxsiren.analysis.rates import IMPLIED_PRIOR_SOURCES, JointRates, joint_rates
+from jaxsiren.analysis.redshift_selection import RedshiftSelection, redshift_selection
 from jaxsiren.analysis.selection import GWSelection, gw_selection
 from jaxsiren.cosmology import FlatLambdaCDM
 from jaxsiren.gw.detectors import SITES, Site, site_detectors
@@ -117,6 +118,19 @@ def joint_rates_of(
         host=host,
         host_sources=host_sources,
     )
+
+
+def redshift_selection_of(cfg: Configuration, **grid) -> RedshiftSelection:
+    """The selection term of a configuration's GW + GRB-selected sample (`redshift_selection`
+    at its fiducial cosmology, seeded by ``cfg.seed``; `grid`: its n_z, n_per_z, ...), for
+    ``cosmology_fisher(..., selection=)`` and ``sample_posterior(..., selection=)``."""
+    pair = counterpart_of(cfg)
+    if pair is None:
+        raise ValueError(f"configuration {cfg.name!r} has no jet and instrument")
+    return redshift_selection(
+        jax.random.fold_in(_rates_key(cfg), 13), network=network_of(cfg), cosmo=cosmology_of(cfg),
+        population=population_of(cfg), jet=pair[0], instrument=pair[1], snr_threshold=cfg.threshold, **grid,
+    )  # fmt: skip
 
 
 _NOT_READ_BY_JOINT_RATES = (
