@@ -98,6 +98,7 @@ def test_selection_term_gradient_matches_central_differences(sel, central_differ
     z = np.geomspace(0.02, 2.5, 40)
     ev = sel.events(z)
 
+    @jax.jit
     def f(x):
         return sel.log_likelihood(with_values(COSMO, ("H0", "Om"), x), ev)
 
@@ -110,11 +111,11 @@ def test_score_has_zero_mean_over_grb_selected_events_and_their_fisher(sel, pool
     """The score d ln p(z | det)/d(H0, Om) at the truth, averaged over the joint-rate
     sample's GRB-selected events (weighted; an independent draw of p(z | det)), is zero
     within its Monte Carlo error (3 sigma; measured -0.3 and -1.4 sigma): the selection
-    term is unbiased. Its covariance
-    is the expected Fisher matrix (within 15%: the sample's ~5,000 effective events and
-    the table's kink at the luminosity function's cut, +-5% between grids; measured 0.95
-    and 0.94 of it). The normalisation alone, -N ln alpha (the form for selection on the
-    data), has a mean score of ~100 sigma on the same events."""
+    term is unbiased. Its covariance is the expected Fisher matrix (within 15%: the
+    sample's ~5,000 effective events and the table's kink at the luminosity function's
+    cut, +-5% between grids; measured 0.95 and 0.94 of it). The normalisation alone,
+    -N ln alpha (the form for selection on the data), has a mean score of ~100 sigma on
+    the same events."""
     _, joint = pool
     ev = joint.events
     w = ev.weight / ev.weight.sum()
@@ -127,7 +128,7 @@ def test_score_has_zero_mean_over_grb_selected_events_and_their_fisher(sel, pool
         cosmo = with_values(COSMO, names, x)
         return jax.vmap(lambda e: sel.log_likelihood(cosmo, e))(jax.tree.map(lambda a: a[:, None], data))
 
-    score = np.asarray(jax.jacfwd(per_event)(x0))  # (n, 2)
+    score = np.asarray(jax.jit(jax.jacfwd(per_event))(x0))  # (n, 2)
     mean = w @ score
     cov = np.einsum("n,ni,nj->ij", w, score - mean, score - mean)
     error = np.sqrt(np.diag(cov) / n_eff)

@@ -111,7 +111,11 @@ class Design(eqx.Module):
     """(jet, instrument): sources are isotropic and weighted by their GRB's detection
     probability as well (the jet's parameters are leaves, so gradients reach them)."""
     analysis_prior: Prior | None = None
-    """The analysis prior when `prior` is "implied" (held as given: not recomputed per design)."""
+    """The analysis prior when `prior` is "implied" (held as given: not recomputed per design).
+    `from_config` gives the pooled prior of `joint_rates`, one for every redshift: too
+    narrow for nearby events (sigma(H0)/H0 per joint event 4.8% with it against 5.8% with
+    the redshift-conditioned prior that catalogs and `joint_rates` use; ET, GBM), so a
+    design's "implied" forecast is optimistic by about that much."""
     error_budget: ErrorBudget = eqx.field(default_factory=ErrorBudget)
     """Lensing, peculiar-velocity and host-redshift terms; its numbers are leaves (default:
     the paper's budget, lensing alone)."""
