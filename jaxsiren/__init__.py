@@ -80,6 +80,7 @@ _PUBLIC = {
         "JetPrior",
         "MeasuredVPrior",
         "Prior",
+        "PriorTable",
         "TabulatedPrior",
     ),
     "jaxsiren.sirens.distance_errors": ("distance_error", "fisher_validity"),

@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 
 from jaxsiren.sirens.distance_errors import distance_error
-from jaxsiren.sirens.priors import DistanceError, TabulatedPrior
+from jaxsiren.sirens.priors import DistanceError, PriorTable, TabulatedPrior
 
 Z_EDGES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.65, 0.8, 1.0, 1.3, 1.7, 2.2, 3.0, np.inf)
 """Redshift bin edges of `RedshiftBinnedPrior` (narrower where the prior changes fastest)."""
@@ -24,10 +24,11 @@ MIN_BIN_WEIGHT = 1e-3
 """Joint-event weight below which a bin takes the pooled prior."""
 
 
-def redshift_bin(z) -> np.ndarray:
-    """Index of each redshift's bin in `Z_EDGES` (0 .. len(Z_EDGES) - 2)."""
-    edges = np.asarray(Z_EDGES)
-    return np.clip(np.searchsorted(edges, np.asarray(z), side="right") - 1, 0, len(edges) - 2)
+def redshift_bin(z, xp=np):
+    """Index of each redshift's bin in `Z_EDGES` (0 .. len(Z_EDGES) - 2); ``xp=jnp`` inside
+    a trace."""
+    edges = xp.asarray(Z_EDGES)
+    return xp.clip(xp.searchsorted(edges, xp.asarray(z), side="right") - 1, 0, len(Z_EDGES) - 2)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -82,20 +83,14 @@ class RedshiftBinnedPrior:
         mix = (1.0 - t[..., None]) * lo + t[..., None] * hi
         return np.log(np.maximum(mix, 1e-300))
 
+    def table(self) -> PriorTable:
+        """The bins' priors as one `PriorTable`, row k for bin k (`redshift_bin`)."""
+        return PriorTable.stack(self.priors)
+
     def distance_error(self, fim, dl, v, z, method: str = "posterior", **kw) -> DistanceError:
-        """`distance_error` of each event with its redshift bin's prior (one call per bin);
-        `method` and the keywords (``distance_prior``, ``devices``, ...) as there."""
-        fim, dl, v, z = (np.asarray(x) for x in (fim, dl, v, z))
-        k = redshift_bin(z)
-        sigma, bias = np.zeros(z.shape), np.zeros(z.shape)
-        singular = np.zeros(z.shape, bool)
-        for b in np.unique(k):
-            idx = np.nonzero(k == b)[0]
-            err = distance_error(fim[idx], dl[idx], v[idx], self.priors[b], method, **kw)
-            sigma[idx], bias[idx], singular[idx] = (
-                np.asarray(x) for x in (err.sigma, err.bias, err.singular)
-            )
-        return DistanceError(sigma=sigma, bias=bias, singular=singular)
+        """`distance_error` of each event with its redshift bin's prior (one batched call
+        on `table`); `method` and the keywords (``distance_prior``, ``devices``, ...) as there."""
+        return distance_error(fim, dl, v, self.table(), method, prior_index=redshift_bin(z), **kw)
 
 
 __all__ = ["MIN_BIN_WEIGHT", "Z_EDGES", "RedshiftBinnedPrior", "redshift_bin"]

@@ -30,7 +30,15 @@ from jaxsiren._checks import is_concrete
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.sirens.exact_posterior import exact_error_from_fisher
-from jaxsiren.sirens.priors import N_POSTERIOR_NODES, V_RANGE, WINDOW_SIGMAS, DistanceError, FlatPrior, Prior
+from jaxsiren.sirens.priors import (
+    N_POSTERIOR_NODES,
+    V_RANGE,
+    WINDOW_SIGMAS,
+    DistanceError,
+    FlatPrior,
+    Prior,
+    PriorTable,
+)
 
 
 def _blocks(fim):
@@ -80,20 +88,22 @@ def distance_error(
     fim: Float[ArrayLike, "*n 2 2"],
     dl: Float[ArrayLike, "*n"],
     v: Float[ArrayLike, "*n"],
-    prior: Prior | None = None,
+    prior: Prior | PriorTable | None = None,
     method: str = "posterior",
     *,
     v_range: tuple[float, float] = V_RANGE,
     quadrature: bool | None = None,
     n_nodes: int = N_POSTERIOR_NODES,
     distance_prior=None,
+    prior_index=None,
     chunk_size: int = DEFAULT_CHUNK,
     devices=None,
 ) -> DistanceError:
     """Instrumental d_L error of each event from its (d_L, v) Fisher block `fim`.
 
     `dl` [Mpc] and `v` are the events' true values; `prior` is one of `FaceOnPrior`,
-    `MeasuredVPrior`, `JetPrior`, `FlatPrior` (None means flat). `method` is
+    `MeasuredVPrior`, `JetPrior`, `FlatPrior` (None means flat), or a `PriorTable` with
+    `prior_index` (ints, shaped like `v`) choosing each event's prior. `method` is
     "posterior" (default; see the module docstring), "gaussian" or "exact". For
     "posterior", `quadrature` forces the fixed-node quadrature (default: closed form for
     Gaussian priors, quadrature otherwise). "exact": the exact (d_L, v) posterior the
@@ -113,6 +123,15 @@ def distance_error(
     prior = FlatPrior() if prior is None else prior
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    table = isinstance(prior, PriorTable)
+    if table != (prior_index is not None):
+        raise ValueError("prior_index: give it with a PriorTable prior, and only then")
+    if table and method == "gaussian":
+        raise ValueError("method 'gaussian' needs a prior Gaussian in v; a PriorTable is not")
+    if table and is_concrete(prior_index):
+        idx = np.asarray(prior_index)
+        if not (np.issubdtype(idx.dtype, np.integer) and np.all((idx >= 0) & (idx < prior.n_priors))):
+            raise ValueError(f"prior_index: integers in [0, {prior.n_priors - 1}], one per event")
     lo, hi = (float(x) for x in v_range)
     if not -1.0 <= lo < hi <= 1.0:
         raise ValueError(f"v_range must satisfy -1 <= lo < hi <= 1, got {v_range}")
@@ -127,13 +146,31 @@ def distance_error(
             raise ValueError("fim must be symmetric (Fisher blocks over (d_L, v)); F_dv != F_vd")
     if method == "exact":
         return exact_error_from_fisher(
-            fim, dl, v, prior, distance_prior, v_range=v_range, chunk_size=chunk_size, devices=devices
-        )
-    (fim, v), shape = broadcast_flat([fim, v], [2, 0])
+            fim, dl, v, prior, distance_prior, v_range=v_range, chunk_size=chunk_size, devices=devices,
+            prior_index=prior_index,
+        )  # fmt: skip
     options = (method, quadrature, int(n_nodes))
     mesh = event_mesh(devices)
-    out = map_chunks(_distance_error_chunk, (fim, v), (prior, (lo, hi), options), int(chunk_size), mesh)
+    if table:
+        # The index travels with the events (as a float: exact for any table size).
+        (fim, v, index), shape = broadcast_flat([fim, v, prior_index], [2, 0, 0])
+        out = map_chunks(_table_chunk, (fim, v, index), (prior, (lo, hi), options), int(chunk_size), mesh)
+    else:
+        (fim, v), shape = broadcast_flat([fim, v], [2, 0])
+        out = map_chunks(_distance_error_chunk, (fim, v), (prior, (lo, hi), options), int(chunk_size), mesh)
     return jax.tree.map(lambda x: to_device(x.reshape(shape), mesh), out)
+
+
+def _table_chunk(batch, shared) -> DistanceError:
+    """`_distance_error_chunk` event by event, each with its row of the `PriorTable`."""
+    fim, v0, index = batch
+    table, v_range, options = shared
+
+    def one(f, v, i):
+        err = _distance_error_chunk((f[None], v[None]), (table.select(i.astype(int)), v_range, options))
+        return jax.tree.map(lambda x: x[0], err)
+
+    return jax.vmap(one)(fim, v0, index)
 
 
 def _distance_error_chunk(batch, shared) -> DistanceError:

@@ -46,7 +46,7 @@ from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chun
 from jaxsiren._compile import jit_when_concrete
 from jaxsiren._quadrature import gauss_legendre
 from jaxsiren.cosmology import Cosmology, luminosity_distance
-from jaxsiren.sirens.priors import V_RANGE, WINDOW_SIGMAS, DistanceError, FlatPrior, Prior
+from jaxsiren.sirens.priors import V_RANGE, WINDOW_SIGMAS, DistanceError, FlatPrior, Prior, PriorTable
 
 N_IOTA, N_U, N_NOISE = 96, 64, 5
 """Gauss-Legendre nodes in iota and in u per event, Gauss-Hermite nodes per noise axis."""
@@ -163,8 +163,8 @@ def _moments(gram, dl0, v0, y_hat, prior: Prior, dprior: DistancePrior, lo, hi, 
 
 
 def _exact_chunk(batch, shared):
-    plus, mixed, cross, dl0, v0 = batch
-    prior, dprior, (lo, hi), (n_iota, n_u, n_noise) = shared
+    plus, mixed, cross, dl0, v0, index = batch
+    table, dprior, (lo, hi), (n_iota, n_u, n_noise) = shared
     det = plus * cross - mixed**2
     # No signal (a zero Gram matrix), or a matrix that is no Fisher matrix (not positive
     # definite beyond round-off): flagged, and computed through a unit matrix so that no
@@ -173,7 +173,8 @@ def _exact_chunk(batch, shared):
     plus, cross = jnp.where(good, plus, 1.0), jnp.where(good, cross, 1.0)
     mixed, det = jnp.where(good, mixed, 0.0), jnp.where(good, det, 1.0)
 
-    def one(p, c, x, dt, d, v):
+    def one(p, c, x, dt, d, v, i):
+        prior = table.select(i.astype(int)) if isinstance(table, PriorTable) else table
         y0 = (1.0 + v**2, 2.0 * v)
         gram = (p, c, x)
         if n_noise == 0:
@@ -193,7 +194,7 @@ def _exact_chunk(batch, shared):
         err = mean - d
         return jnp.sum(ww * sd), jnp.sqrt(jnp.sum(ww * err**2)), jnp.sum(ww * err)
 
-    out = jax.vmap(one)(plus, mixed, cross, det, dl0, v0)
+    out = jax.vmap(one)(plus, mixed, cross, det, dl0, v0, index)
     return tuple(jnp.where(good, x, jnp.inf if i < 2 else 0.0) for i, x in enumerate(out)) + (~good,)
 
 
@@ -236,7 +237,8 @@ def exact_error_from_fisher(
 ) -> DistanceError | NoiseAveragedError:
     """`exact_distance_error` of events given their (d_L, v) Fisher block instead of the
     polarisation SNRs (`amplitude_gram`): what ``distance_error(..., method="exact")``
-    runs. `fim` may be a `marginal_fisher` block. |v| = 1 (no inverse Jacobian) is refused."""
+    runs. `fim` may be a `marginal_fisher` block; `prior` a `PriorTable` with the option
+    ``prior_index``. |v| = 1 (no inverse Jacobian) is refused."""
     check_range(
         "|v| (method 'exact': its Jacobian is singular at 1)", jnp.abs(jnp.asarray(v)), 0.0, 1.0, hi_open=True
     )
@@ -280,7 +282,7 @@ def exact_distance_error(
 
 def _exact(
     gram, dl, v, prior, distance_prior, *, noise=False, v_range=V_RANGE, n_iota=N_IOTA, n_u=N_U,
-    n_noise=N_NOISE, chunk_size=DEFAULT_CHUNK, devices=None,
+    n_noise=N_NOISE, chunk_size=DEFAULT_CHUNK, devices=None, prior_index=None,
 ):  # fmt: skip
     prior = FlatPrior() if prior is None else prior
     dprior = DistancePrior.flat() if distance_prior is None else distance_prior
@@ -291,7 +293,9 @@ def _exact(
     check_range("v", v, lo, hi)
     if min(n_iota, n_u) < 8 or (noise and n_noise < 2):
         raise ValueError(f"n_iota and n_u must be >= 8 and n_noise >= 2, got {n_iota}, {n_u}, {n_noise}")
-    flat, shape = broadcast_flat([*gram, dl, v], [0, 0, 0, 0, 0])
+    # A `PriorTable`: each event's row by `prior_index` (it travels with the events).
+    index = jnp.zeros(()) if prior_index is None else prior_index
+    flat, shape = broadcast_flat([*gram, dl, v, index], [0, 0, 0, 0, 0, 0])
     shared = (prior, dprior, (lo, hi), (int(n_iota), int(n_u), int(n_noise) if noise else 0))
     mesh = event_mesh(devices)
     out = map_chunks(_exact_chunk, tuple(flat), shared, int(chunk_size), mesh)

@@ -7,6 +7,7 @@ error they lead to is `jaxsiren.sirens.distance_errors`.
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.scipy.stats import norm
 from jaxtyping import Array, ArrayLike, Float
 
@@ -167,6 +168,39 @@ class TabulatedPrior(Prior):
         # Inverse CDF at u = Phi(xi): a smooth function of xi (and of the table).
         u = norm.cdf(xi)
         return jnp.cos(jnp.interp(u, self.cdf, self.iota))
+
+
+class PriorTable(eqx.Module):
+    """K `TabulatedPrior`s on one iota grid, one chosen per event by an index: priors that
+    differ from event to event, such as the inclination prior conditioned on redshift
+    (`jaxsiren.sirens.conditioned_prior`), in one batched, traceable `distance_error`
+    (its ``prior_index``)."""
+
+    iota: Float[ArrayLike, " n"]
+    log_density: Float[ArrayLike, "k n"]
+    cdf: Float[ArrayLike, "k n"]
+    iota_max: Float[ArrayLike, " k"]
+
+    @classmethod
+    def stack(cls, priors) -> "PriorTable":
+        """The table of `TabulatedPrior`s sharing one grid (checked)."""
+        priors = tuple(priors)
+        if not priors or not all(isinstance(p, TabulatedPrior) for p in priors):
+            raise ValueError("priors: a PriorTable stacks one or more TabulatedPrior")
+        grid = np.asarray(priors[0].iota)
+        if any(not np.array_equal(np.asarray(p.iota), grid) for p in priors):
+            raise ValueError("priors: the TabulatedPriors of a PriorTable must share one iota grid")
+        fields = ("log_density", "cdf", "iota_max")
+        rows = [jnp.stack([jnp.asarray(getattr(p, f)) for p in priors]) for f in fields]
+        return cls(jnp.asarray(grid), *rows)
+
+    @property
+    def n_priors(self) -> int:
+        return int(jnp.shape(self.log_density)[0])
+
+    def select(self, index) -> TabulatedPrior:
+        """The prior number `index` (a scalar: under vmap, one event's)."""
+        return TabulatedPrior(self.iota, self.log_density[index], self.cdf[index], self.iota_max[index])
 
 
 @jax.jit

@@ -63,12 +63,13 @@ from jaxsiren.gw.duty_cycle import on_states, state_probabilities
 from jaxsiren.gw.fisher import fisher_matrix
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.sirens.conditioned_prior import redshift_bin
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
 from jaxsiren.sirens.distance_errors import METHODS, distance_error
 from jaxsiren.sirens.error_budget import ErrorBudget, distance_derivative
 from jaxsiren.sirens.exact_posterior import DistancePrior
 from jaxsiren.sirens.population import draw_sources, redshift_table
-from jaxsiren.sirens.priors import FaceOnPrior, Prior
+from jaxsiren.sirens.priors import FaceOnPrior, Prior, PriorTable
 from jaxsiren.study.assemble import (
     cosmology_of,
     counterpart_of,
@@ -110,12 +111,13 @@ class Design(eqx.Module):
     counterpart: tuple[Jet, Instrument] | None = None
     """(jet, instrument): sources are isotropic and weighted by their GRB's detection
     probability as well (the jet's parameters are leaves, so gradients reach them)."""
-    analysis_prior: Prior | None = None
-    """The analysis prior when `prior` is "implied" (held as given: not recomputed per design).
-    `from_config` gives the pooled prior of `joint_rates`, one for every redshift: too
-    narrow for nearby events (sigma(H0)/H0 per joint event 4.8% with it against 5.8% with
-    the redshift-conditioned prior that catalogs and `joint_rates` use; ET, GBM), so a
-    design's "implied" forecast is optimistic by about that much."""
+    analysis_prior: Prior | PriorTable | None = None
+    """The analysis prior when `prior` is "implied" (held as given: not recomputed per design):
+    one prior, or a `PriorTable` of the redshift bins of `jaxsiren.sirens.conditioned_prior`,
+    each source analysed with its bin's row. `from_config` gives the latter
+    (``joint_rates(...).prior_by_z.table()``): the pooled prior, one for every redshift, is
+    too narrow for nearby events (sigma(H0)/H0 per joint event 4.8% with it against 5.8%,
+    ET, GBM)."""
     error_budget: ErrorBudget = eqx.field(default_factory=ErrorBudget)
     """Lensing, peculiar-velocity and host-redshift terms; its numbers are leaves (default:
     the paper's budget, lensing alone)."""
@@ -167,7 +169,7 @@ class Design(eqx.Module):
         `observing_years` the catalog is the events of that time at the configuration's
         local rate (`counterpart_fraction` as `Design`'s)."""
         net = network_of(cfg, **grid)
-        implied = joint_rates_of(cfg, **grid).prior if cfg.prior == "implied" else None
+        implied = joint_rates_of(cfg, **grid).prior_by_z.table() if cfg.prior == "implied" else None
         return cls(
             network=net,
             sigma_v=float(cfg.sigma_v),
@@ -258,8 +260,8 @@ def inclination_of(design: Design, xi):
     return priors_from(design.prior, design.sigma_v, design.sigma_iota)[1].v_from_deviate(xi)
 
 
-def analysis_prior_of(design: Design) -> Prior:
-    """The prior the design's events are analysed with."""
+def analysis_prior_of(design: Design) -> Prior | PriorTable:
+    """The prior the design's events are analysed with (a `PriorTable`: by redshift bin)."""
     if design.analysis_prior is not None:
         return design.analysis_prior
     return priors_from(design.prior, design.sigma_v, design.sigma_iota)[0]
@@ -340,9 +342,12 @@ def forecast_terms(
     analysis = analysis_prior_of(design)
     tiled = jnp.tile(ev.dl, n_states), jnp.tile(v, n_states)
     dprior = DistancePrior.comoving(sample.cosmo) if design.method == "exact" else None
+    by_bin = {}
+    if isinstance(analysis, PriorTable):  # each source with its redshift bin's prior
+        by_bin["prior_index"] = jnp.tile(redshift_bin(sample.z, jnp), n_states)
     err = distance_error(
         fim.reshape(-1, 2, 2), *tiled, analysis, design.method, distance_prior=dprior,
-        chunk_size=chunk_size, devices=devices,
+        chunk_size=chunk_size, devices=devices, **by_bin,
     )  # fmt: skip
     sigma_inst = err.sigma.reshape(n_states, n)
     sigma_tot = design.error_budget.total_at(sigma_inst, sample.z, ev.dl, sample.ddl_dz, sample.hubble)
