@@ -29,6 +29,10 @@ from pathlib import Path
 import numpy as np
 
 STREAM_ABOVE = 100_000
+WAVEFORM_HELP = (
+    "the waveform model: TaylorF2 (the paper's), IMRPhenomD, IMRPhenomXAS, IMRPhenomD_NRTidalv2,"
+    " IMRPhenomXHM (the last four from ripple)"
+)
 """Catalogs larger than this are streamed to a folder (`jaxsiren.sirens.stream`) by default."""
 
 
@@ -105,6 +109,8 @@ def cmd_simulate(args, say):
         cfg = cfg.replace(n_events=args.events)
     if args.seed is not None:
         cfg = cfg.replace(seed=args.seed)
+    if args.waveform is not None:
+        cfg = cfg.replace(waveform=args.waveform)
     streamed = args.part_size is not None or cfg.n_events > STREAM_ABOVE
     out = Path(args.out or (f"{cfg.name}-stream" if streamed else f"{cfg.name}.csv"))
     if out.suffix in (".csv", ".npz"):
@@ -258,6 +264,8 @@ def cmd_design(args, say):
     cfg = _configuration(args.target)
     if args.seed is not None:
         cfg = cfg.replace(seed=args.seed)
+    if args.waveform is not None:
+        cfg = cfg.replace(waveform=args.waveform)
     if args.free is None and args.sigma_v_for is None:
         raise ValueError("design: give --free KNOBS and/or --sigma-v-for TARGET")
     if out.exists() and not out.is_dir():
@@ -408,6 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"(the default above {STREAM_ABOVE:,} events, or when --out has no .csv/.npz suffix)",
     )
     s.add_argument("--seed", type=int)
+    s.add_argument("--waveform", help=WAVEFORM_HELP)
     s.add_argument("--json", action="store_true", help="print a JSON summary (with the Fisher sigma(H0)/H0)")
     f = sub.add_parser("fit", help="Lambda-CDM Fisher and NUTS from a catalog")
     f.add_argument("catalog")
@@ -449,6 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--box-deg", type=float, default=10.0, help="half-width of the lat/lon box [deg]")
     d.add_argument("--scan-points", type=int, default=9)
     d.add_argument("--seed", type=int)
+    d.add_argument("--waveform", help=WAVEFORM_HELP)
     d.add_argument("--out", default="jaxsiren-design")
     ra = sub.add_parser("rates", help="joint GW + short-GRB detections per year and years to 1%% on H0")
     ra.add_argument("--network", default="ET+CE", help="a named network (ET, ET+CE, ...)")
@@ -459,6 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--jet",
         help="power-law-salafia2023 (default) or gaussian-gw170817; with --calibrate: default both",
     )
+    ra.add_argument("--waveform", help=WAVEFORM_HELP)
     ra.add_argument("--snr-threshold", type=float, help="network SNR threshold (default: the network's)")
     ra.add_argument(
         "--local-rate", type=float, help="local BNS rate [Gpc^-3 yr^-1] (default: the jet's calibrated one)"
@@ -535,7 +546,7 @@ def cmd_rates(args, say):
         jet=args.jet or "power-law-salafia2023",
         instrument=args.instrument, prior="implied", local_rate=args.local_rate, seed=args.seed,
         error_budget=None if args.paper_budget else dict(FULL_BUDGET),
-        duty_cycle=None if args.paper_budget else REALISTIC_DUTY_CYCLE,
+        duty_cycle=None if args.paper_budget else REALISTIC_DUTY_CYCLE, waveform=args.waveform,
     )  # fmt: skip
     if args.n_sources < 100:
         raise ValueError(f"--n-sources must be >= 100, got {args.n_sources}")

@@ -180,7 +180,7 @@ def test_stacked_detectors_equal_one_by_one(net_etce, cosmo):
     @eqx.filter_jit
     def reference(one, det, grid):
         f = jnp.exp(grid.u_nodes)
-        omega = psd.product_weights(grid, jnp.log(network_module.f_lso(one)))
+        omega = psd.product_weights(grid, jnp.log(js.f_lso(one)))
         return 2.0 * f ** (7 / 6) * jnp.sqrt(omega) * waveform.strain(one, det, f)
 
     for i in range(3):

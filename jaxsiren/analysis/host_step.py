@@ -28,7 +28,7 @@ from jaxsiren._chunks import as_traced
 from jaxsiren._compile import jit
 from jaxsiren.analysis.inference import cosmology_fisher
 from jaxsiren.cosmology import Cosmology, hubble_parameter
-from jaxsiren.gw.fisher import ALL_PARAMETERS, fisher_matrix, invert_fisher
+from jaxsiren.gw.fisher import fisher_matrix, invert_fisher, waveform_parameters
 from jaxsiren.gw.localisation import sky_area
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.waveform import SourceParams
@@ -131,12 +131,13 @@ def host_step(
     ev = jax.tree.map(lambda x: np.asarray(x)[pick], events)
     omega = np.full(n_resampled, np.inf)
     if needs_gw_area(host, instrument):
+        every = waveform_parameters(network)
         if state_mask is None:
-            fim = np.asarray(fisher_matrix(ev, network, ALL_PARAMETERS))
+            fim = np.asarray(fisher_matrix(ev, network, every))
         else:
-            per = np.asarray(fisher_matrix(ev, network, ALL_PARAMETERS, per_detector=True))
+            per = np.asarray(fisher_matrix(ev, network, every, per_detector=True))
             fim = np.einsum("nd,ndij->nij", np.asarray(state_mask, float)[pick], per)
-        omega = np.asarray(sky_area(fim, ev, ALL_PARAMETERS))
+        omega = np.asarray(sky_area(fim, ev, every))
     zr = z[pick]
     odds, sigmas = _odds_and_errors(
         traced[0], instrument, *traced[1:], zr, np.asarray(ev.dl), omega, np.asarray(sigma_inst)[pick], scale

@@ -8,8 +8,12 @@ in chunks under ``lax.map`` so memory stays bounded. No derivative is written by
 
 Parameters (`wrt`, any subset in any order): ``tc`` [s], ``phic`` [rad], ``mc`` [Msun]
 or ``ln_mc``, ``eta``, ``theta``, ``phi``, ``psi`` [rad], ``v`` or ``iota`` [rad],
-``dl`` [Mpc] or ``ln_dl``.
+``dl`` [Mpc] or ``ln_dl``; and the aligned spins ``chi1``, ``chi2`` and tidal
+deformabilities ``lambda1``, ``lambda2`` where the network's waveform reads them
+(`waveform_parameters`).
 """
+
+import dataclasses
 
 import equinox as eqx
 import jax
@@ -20,8 +24,14 @@ from jaxtyping import Array, Float
 from jaxsiren._checks import check_range, is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, as_input, broadcast_flat, map_chunks, to_device
 from jaxsiren._compile import jit
+from jaxsiren.gw.approximants import WAVEFORMS, approximant
 from jaxsiren.gw.network import Network, detectors_by_vmap, map_events, whitened_strain
-from jaxsiren.gw.waveform import PARAMETER_NAMES, PHASE_FREE_FIELDS, SourceParams
+from jaxsiren.gw.waveform import (
+    PARAMETER_NAMES,
+    PHASE_FREE_FIELDS,
+    SPIN_TIDE_NAMES,
+    SourceParams,
+)
 
 # name -> (field of SourceParams, map from the parameter to the field, and back)
 _PARAMETERS = {
@@ -37,9 +47,30 @@ _PARAMETERS = {
     "iota": ("v", (jnp.arccos, jnp.cos)),
     "dl": ("dl", None),
     "ln_dl": ("dl", (jnp.log, jnp.exp)),
+    **{name: (name, None) for name in SPIN_TIDE_NAMES},
 }
 ALL_PARAMETERS = PARAMETER_NAMES
 PAPER_PARAMETERS = ("dl", "v")
+
+
+def waveform_parameters(net: Network) -> tuple[str, ...]:
+    """The full parameter set of the network's waveform: the paper's nine, then the spins
+    and tides it reads (TaylorF2: the nine; IMRPhenomD_NRTidalv2: thirteen)."""
+    return ALL_PARAMETERS + approximant(net.waveform).reads
+
+
+def check_wrt_for(net: Network, wrt: tuple[str, ...]) -> tuple[str, ...]:
+    """`wrt` checked (`_check_wrt`) and against what the network's waveform reads."""
+    wrt = _check_wrt(wrt)
+    model = approximant(net.waveform)
+    unread = [p for p in wrt if p in SPIN_TIDE_NAMES and p not in model.reads]
+    if unread:
+        readers = sorted(n for n, m in WAVEFORMS.items() if set(unread) <= set(m.reads))
+        raise ValueError(
+            f"waveform {net.waveform!r} does not depend on {unread}: their Fisher entries would be 0;"
+            f" waveforms that do: {readers}"
+        )
+    return wrt
 
 
 def _check_wrt(wrt: tuple[str, ...]) -> tuple[str, ...]:
@@ -60,7 +91,9 @@ def parameter_values(ev: SourceParams, wrt: tuple[str, ...]) -> Float[Array, "*n
     out = []
     for name in wrt:
         field, maps = _PARAMETERS[name]
-        x = jnp.asarray(getattr(ev, field))
+        x = getattr(ev, field)
+        # A spin or tide not given (None) is 0, shaped as the events' distances.
+        x = jnp.zeros_like(jnp.asarray(ev.dl)) if x is None else jnp.asarray(x)
         out.append(maps[0](x) if maps else x)
     return jnp.stack(out, axis=-1)
 
@@ -70,7 +103,11 @@ def with_parameters(ev: SourceParams, wrt: tuple[str, ...], values) -> SourcePar
     for i, name in enumerate(wrt):
         field, maps = _PARAMETERS[name]
         x = values[..., i]
-        ev = eqx.tree_at(lambda e, f=field: getattr(e, f), ev, maps[1](x) if maps else x)
+        x = maps[1](x) if maps else x
+        if getattr(ev, field) is None:  # a spin or tide not given: a None node, no leaf to replace
+            ev = dataclasses.replace(ev, **{field: x})
+        else:
+            ev = eqx.tree_at(lambda e, f=field: getattr(e, f), ev, x)
     return ev
 
 
@@ -143,7 +180,7 @@ def fisher_matrix(
     on any number of them and stays sharded over the event axis. ``per_detector=True``
     gives each detector's matrix, shape ``ev.shape + (n_det, k, k)``, at the same cost.
     """
-    wrt = _check_wrt(wrt)
+    wrt = check_wrt_for(net, wrt)
     shared = (net, wrt, bool(earth_rotation), bool(per_detector))
     fim, shape, mesh = map_events("jaxsiren.fisher_matrix", _fisher_chunk, ev, shared, chunk_size, devices)
     k = len(wrt)

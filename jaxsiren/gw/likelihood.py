@@ -24,10 +24,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from jaxsiren.gw.approximants import approximant
 from jaxsiren.gw.fisher import ALL_PARAMETERS, with_parameters
 from jaxsiren.gw.network import Network
 from jaxsiren.gw.psd import inverse_asd
-from jaxsiren.gw.waveform import SourceParams, f_lso, strain
+from jaxsiren.gw.waveform import SourceParams
 
 DENSE_NODES = 2**15
 """Geometric nodes per detector of the dense reference (trapezoidal in f)."""
@@ -57,10 +58,10 @@ class Heterodyne(eqx.Module):
 
 def _band(net: Network, ev0: SourceParams, k: int):
     """(f_lo, f_hi) [Hz] of detector k: the network's f_lower (or the curve's start) to
-    2 f_LSO of the true source (or the curve's end)."""
+    the waveform's last frequency for the true source (or the curve's end)."""
     noise = net.detectors[k].noise
     f_lo = jnp.maximum(net.f_low, jnp.exp(noise.log_f[0]))
-    f_hi = jnp.minimum(f_lso(ev0), jnp.exp(noise.log_f[-1]))
+    f_hi = jnp.minimum(approximant(net.waveform).f_upper(ev0), jnp.exp(noise.log_f[-1]))
     return f_lo, f_hi
 
 
@@ -88,6 +89,7 @@ def heterodyne(
 ) -> Heterodyne:
     """Summary data of the zero-noise data d = h(ev0) for relative binning, from the dense
     grid: each bin's sums of d^* h0 and |h0|^2 times 1, (f - f_c), (f - f_c)^2."""
+    strain = approximant(net.waveform).strain
     rows = []
     for k, det in enumerate(net.detectors):
         f, w = _dense_grid(net, ev0, k)
@@ -116,6 +118,7 @@ def log_likelihood(
 ) -> Float[Array, ""]:
     """ln L of the parameters `x` (over `wrt`, the rest at `ev0`) by relative binning:
     <d|h> - <h|h>/2 - <d|d>/2 with r = h/h0 linear on each bin."""
+    strain = approximant(net.waveform).strain
     ev = with_parameters(ev0, wrt, x)
     d_h, h_h = 0.0, 0.0
     for k, det in enumerate(net.detectors):
@@ -142,6 +145,7 @@ def dense_log_likelihood(
     n: int = DENSE_NODES,
 ) -> Float[Array, ""]:
     """ln L = -||h(x) - h(ev0)||^2 / 2 summed on `n` geometric nodes per detector."""
+    strain = approximant(net.waveform).strain
     ev = with_parameters(ev0, wrt, x)
     total = 0.0
     for k, det in enumerate(net.detectors):

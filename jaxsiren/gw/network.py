@@ -30,9 +30,10 @@ from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
+from jaxsiren.gw.approximants import DEFAULT_WAVEFORM, approximant
 from jaxsiren.gw.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
 from jaxsiren.gw.psd import ProductGrid, inverse_asd, product_grid, product_weights, stack_grids
-from jaxsiren.gw.waveform import SOURCE_FIELDS, SourceParams, f_lso, strain, strain_envelope
+from jaxsiren.gw.waveform import SOURCE_FIELDS, SourceParams
 
 RULES = ("product", "simpson")
 
@@ -62,6 +63,8 @@ class Network(eqx.Module):
     rule: str = eqx.field(static=True)
     grid_of: tuple[int, ...] = eqx.field(static=True)
     """Per detector, the row of its noise curve's grid in `grids` (ET's three share one)."""
+    waveform: str = eqx.field(static=True)
+    """The waveform model of its signals (`jaxsiren.gw.approximants.WAVEFORMS`)."""
 
     def __init__(
         self,
@@ -72,7 +75,9 @@ class Network(eqx.Module):
         n_freq: int = DEFAULT_N_FREQ,
         rule: str = "product",
         f_grid_max: float = DEFAULT_F_GRID_MAX,
+        waveform: str = DEFAULT_WAVEFORM,
     ):
+        approximant(waveform)  # an unknown name fails here, listing the known ones
         if not detectors:
             raise ValueError("a network needs at least one detector")
         if rule not in RULES:
@@ -84,6 +89,7 @@ class Network(eqx.Module):
         self.detectors = tuple(detectors)
         self.name, self.f_lower, self.n_freq, self.rule = name, float(f_lower), int(n_freq), rule
         self.f_low = float(f_lower)
+        self.waveform = waveform
         curves: dict[int, int] = {}  # id of a noise curve -> its row in the stacked grids
         self.grid_of = tuple(curves.setdefault(id(d.noise), len(curves)) for d in self.detectors)
         if rule == "product":
@@ -134,7 +140,7 @@ def network(spec: str | tuple[Detector, ...], **grid) -> Network:
     """A named network (`NETWORKS`: "ET", "ET+CE", "ET-2L", "ET-2L-45", ...) or one made of
     given detectors (e.g. ``site_detectors("CE-AUS") + et_2l()``).
 
-    `grid` sets f_lower, n_freq, rule and f_grid_max (see `Network`).
+    `grid` sets f_lower, n_freq, rule, f_grid_max and the waveform (see `Network`).
     """
     if isinstance(spec, str):
         if spec not in NETWORKS:
@@ -218,8 +224,9 @@ def whitened_strain(
     ``phase=False`` whitens `jaxsiren.gw.waveform.strain_envelope` instead: the same |h|^2
     and the same Fisher matrix over parameters of ``PHASE_FREE_FIELDS``, at half the cost.
     """
-    f_up = jax.lax.stop_gradient(f_lso(ev))
-    strain_of = strain if phase else strain_envelope
+    model = approximant(net.waveform)
+    f_up = jax.lax.stop_gradient(model.f_upper(ev))
+    strain_of = model.strain if phase else model.envelope
     if net.grids is None or not vmap_detectors:
         # Detectors of one noise curve share its product-rule nodes and weights: each
         # distinct grid is computed once per event (its weights are ~70% of a detector's
@@ -271,8 +278,9 @@ def as_batch(ev: SourceParams) -> tuple[SourceParams, tuple[int, ...]]:
 
     Concrete fields become numpy arrays (reshaped on the host), traced ones stay traced.
     """
-    flat, shape = broadcast_flat([getattr(ev, k) for k in SOURCE_FIELDS], [0] * len(SOURCE_FIELDS))
-    return SourceParams(*flat), shape
+    given = [k for k in SOURCE_FIELDS if getattr(ev, k) is not None]  # spins and tides may be None
+    flat, shape = broadcast_flat([getattr(ev, k) for k in given], [0] * len(given))
+    return SourceParams(**dict(zip(given, flat, strict=True))), shape
 
 
 def map_events(who: str, program, ev: SourceParams, shared, chunk_size: int, devices):
@@ -334,8 +342,14 @@ def polarisation_snr2(
     Exact: the whitened envelope is a real amplitude times (1+v^2) F+ + 2 i v Fx with real
     patterns, so |h|^2 has no cross term. P and X are the SNR^2 of the plus and cross parts,
     from the envelope at v = 0 and v = 1 in one program (their patterns and amplitudes are
-    one computation), at about the cost of one `snr` pass instead of two.
+    one computation), at about the cost of one `snr` pass instead of two. Only for a
+    waveform of the (2, +-2) modes alone (``Approximant.dominant_mode``).
     """
+    if not approximant(net.waveform).dominant_mode:
+        raise ValueError(
+            f"polarisation_snr2 needs a waveform of the (2,2) mode alone; {net.waveform!r} has higher"
+            " modes, whose |h|^2 is not (1 + v^2)^2 P + 4 v^2 X: call snr at each inclination"
+        )
     shared = (net, bool(earth_rotation))
     px, shape, mesh = map_events(
         "jaxsiren.polarisation_snr2", _polarisation_chunk, ev, shared, chunk_size, devices

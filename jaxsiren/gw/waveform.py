@@ -29,6 +29,9 @@ from jaxsiren.gw.detectors import Detector, antenna_pattern, position, source_di
 
 # The nine parameters in the paper's order (Sec. 2.2).
 PARAMETER_NAMES = ("tc", "phic", "mc", "eta", "theta", "phi", "psi", "v", "dl")
+# Aligned spins and tidal deformabilities: fields of `SourceParams` that default to 0 and
+# that only the waveforms depending on them read (`jaxsiren.gw.approximants`).
+SPIN_TIDE_NAMES = ("chi1", "chi2", "lambda1", "lambda2")
 
 
 MC_RANGE = (1e-6, 1e6)
@@ -58,6 +61,16 @@ class SourceParams(eqx.Module):
     """Coalescence time [s]; t = 0 is when Earth-fixed and inertial axes coincide."""
     phic: Float[ArrayLike, "*n"] = 0.0
     """Coalescence phase [rad]."""
+    chi1: Float[ArrayLike, "*n"] | None = None
+    """Dimensionless spin of the heavier body along the orbital angular momentum, in [-1, 1]
+    (None: 0). The spins and tides default to None, no leaf at all, so an event of the
+    paper's nine parameters is the same pytree as before they existed (`spin_or_tide`)."""
+    chi2: Float[ArrayLike, "*n"] | None = None
+    """Dimensionless aligned spin of the lighter body, in [-1, 1] (None: 0)."""
+    lambda1: Float[ArrayLike, "*n"] | None = None
+    """Dimensionless tidal deformability of the heavier body, >= 0 (None: 0, a black hole)."""
+    lambda2: Float[ArrayLike, "*n"] | None = None
+    """Dimensionless tidal deformability of the lighter body, >= 0 (None: 0)."""
 
     @property
     def total_mass(self) -> Float[Array, "*n"]:
@@ -74,6 +87,10 @@ class SourceParams(eqx.Module):
         check_range("eta", self.eta, 0.0, 0.25, lo_open=True)
         check_range("dl [Mpc]", self.dl, 0.0, jnp.inf, lo_open=True, hi_open=True)
         check_range("v = cos(iota)", self.v, -1.0, 1.0)
+        for name in ("chi1", "chi2"):
+            check_range(name, spin_or_tide(self, name), -1.0, 1.0)  # the Kerr bound
+        for name in ("lambda1", "lambda2"):
+            check_range(name, spin_or_tide(self, name), 0.0, jnp.inf, hi_open=True)
         for name in ("theta", "phi", "psi", "tc", "phic"):
             check_range(name, getattr(self, name), -jnp.inf, jnp.inf, lo_open=True, hi_open=True)
         return self
@@ -81,6 +98,12 @@ class SourceParams(eqx.Module):
 
 SOURCE_FIELDS = tuple(f.name for f in dataclasses.fields(SourceParams))
 """Field order of `SourceParams` (its positional arguments)."""
+
+
+def spin_or_tide(ev: SourceParams, name: str):
+    """The spin or tide field `name` of `ev`, 0.0 where it is None (not given)."""
+    x = getattr(ev, name)
+    return 0.0 if x is None else x
 
 
 @jit_when_concrete

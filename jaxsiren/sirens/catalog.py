@@ -19,7 +19,7 @@ from jaxsiren._chunks import in_blocks
 from jaxsiren._compile import jit
 from jaxsiren.cosmology import Cosmology, hubble_parameter
 from jaxsiren.gw.duty_cycle import cycled, draw_on, on_bits
-from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
+from jaxsiren.gw.fisher import PAPER_PARAMETERS, fisher_matrix, marginal_fisher, waveform_parameters
 from jaxsiren.gw.localisation import SKY, sky_area
 from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
 from jaxsiren.gw.waveform import SourceParams
@@ -149,7 +149,9 @@ class Catalog:
     @property
     def params(self) -> SourceParams:
         """The events' source parameters (numpy arrays), for the Fisher and SNR functions."""
-        return SourceParams(**{f: getattr(self, f) for f in SourceParams.__dataclass_fields__})
+        # Spins and tides are not catalog columns (the BNS population draws none): None, 0.
+        fields = [f for f in SourceParams.__dataclass_fields__ if hasattr(self, f)]
+        return SourceParams(**{f: getattr(self, f) for f in fields})
 
     def snr_stats(self) -> tuple[float, float]:
         """(mean, standard deviation) of the detected SNRs."""
@@ -312,16 +314,17 @@ def simulate_catalog(
     params = src.params  # host arrays: the batched entry points reshape them with numpy
     observed = on if duty else None
     full = None
+    every = waveform_parameters(network)  # the nine, and the spins and tides the waveform reads
     if nuisance_prior is not None or sky_areas:
-        full = _observed_fisher(params, network, ALL_PARAMETERS, observed, devices)
+        full = _observed_fisher(params, network, every, observed, devices)
     if nuisance_prior is None:
         fim = _observed_fisher(params, network, PAPER_PARAMETERS, observed, devices)
     else:
-        fim = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance_prior).fim
+        fim = marginal_fisher(full, every, PAPER_PARAMETERS, nuisance_prior).fim
     omega90 = None
     if sky_areas:
         sky_prior = {k: w for k, w in (nuisance_prior or {}).items() if k not in SKY}
-        omega90 = np.asarray(sky_area(full, params, ALL_PARAMETERS, sky_prior, SKY_CL))
+        omega90 = np.asarray(sky_area(full, params, every, sky_prior, SKY_CL))
     # Method "exact": the d_L prior of the exact posterior is uniform in comoving volume and
     # source-frame time of the catalog's cosmology (our assumption: the analyst's prior,
     # not the population's own redshift distribution).

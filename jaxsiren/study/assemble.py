@@ -158,6 +158,8 @@ def network_of(cfg: Configuration, **grid) -> Network:
 
 
 def _detectors_of(cfg: Configuration, **grid) -> Network:
+    if cfg.waveform is not None:
+        grid = {"waveform": cfg.waveform, **grid}
     spec = cfg.network
     if not isinstance(spec, NetworkSpec):
         return network(spec, **grid)

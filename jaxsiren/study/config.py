@@ -19,6 +19,8 @@ SITES = ("ET", "CE-USA", "CE-AUS", "ET-Sardinia", "ET-Meuse-Rhine", "ET-Lusatia"
 CURVES = ("ET-D", "CE2-40-CBO", "ET-10-XYL", "ET-15-XYL", "CE-40", "CE-20", "A+", "A#", "V+", "K+",
           "Voyager-CBO")  # fmt: skip
 SHAPES = ("L", "triangle")
+# jaxsiren.gw.approximants.WAVEFORMS (kept equal by tests/test_any_network.py).
+WAVEFORMS = ("TaylorF2", "IMRPhenomD", "IMRPhenomXAS", "IMRPhenomD_NRTidalv2", "IMRPhenomXHM")
 # jaxsiren.sirens.counterpart.JETS, JET_LOCAL_RATES and INSTRUMENTS, and
 # jaxsiren.analysis.rates.DEFAULT_LOCAL_RATE (kept equal by tests/test_config.py).
 JETS = ("gaussian-gw170817", "power-law-salafia2023")
@@ -28,7 +30,7 @@ INSTRUMENTS = ("Fermi-GBM", "Swift-BAT", "SVOM-ECLAIRs", "THESEUS-XGIS")
 PRIORS = ("face_on", "measured_v", "jet", "implied")
 FISHERS = ("paper", "marginalised")
 # Parameters of the full Fisher (jaxsiren.PARAMETER_NAMES) that may carry a nuisance prior.
-NUISANCE = ("mc", "eta", "theta", "phi", "psi", "tc", "phic")
+NUISANCE = ("mc", "eta", "theta", "phi", "psi", "tc", "phic", "chi1", "chi2", "lambda1", "lambda2")
 SKY_KNOWN = {"theta": 0.0, "phi": 0.0}
 """The default nuisance priors of fisher = "marginalised": the sky known from the
 counterpart, psi, phi_c, t_c, M_c and eta free."""
@@ -193,6 +195,9 @@ class Configuration:
     sky_areas: bool = False
     """Give each catalog event its 90% sky area (`Catalog.omega90`; a 9x9 Fisher matrix
     per event, ~20x the paper's (d_L, v) block)."""
+    waveform: str | None = None
+    """The waveform model (`jaxsiren.gw.approximants.WAVEFORMS`: "IMRPhenomD_NRTidalv2", ...);
+    None: TaylorF2 to 2 f_LSO, the paper's."""
     implied_prior_sources: int = 16_384
     """Sources drawn to compute the prior "implied" (default:
     `jaxsiren.analysis.rates.IMPLIED_PRIOR_SOURCES`); fewer make a faster, noisier prior
@@ -273,6 +278,8 @@ class Configuration:
             _number("duty_cycle", self.duty_cycle, 0.0, 1.0)
         if not isinstance(self.sky_areas, bool):
             raise bad("sky_areas", "true or false")
+        if self.waveform is not None and self.waveform not in WAVEFORMS:
+            raise bad("waveform", f"one of {sorted(WAVEFORMS)}")
         n = self.implied_prior_sources
         if not isinstance(n, int) or isinstance(n, bool) or not (256 <= n <= 10**7):
             raise bad("implied_prior_sources", "an integer in [256, 10000000]")

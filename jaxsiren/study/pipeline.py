@@ -28,7 +28,7 @@ from jaxsiren.analysis.inference import (
 )
 from jaxsiren.cosmology import FlatLambdaCDM, hubble_parameter, luminosity_distance
 from jaxsiren.gw.detectors import et_triangle
-from jaxsiren.gw.fisher import ALL_PARAMETERS, PAPER_PARAMETERS, fisher_matrix, marginal_fisher
+from jaxsiren.gw.fisher import PAPER_PARAMETERS, fisher_matrix, marginal_fisher, waveform_parameters
 from jaxsiren.gw.localisation import area_fraction_below
 from jaxsiren.gw.network import network
 from jaxsiren.gw.waveform import SourceParams
@@ -359,13 +359,14 @@ def marginalised_comparison(cat: Catalog, cfg: Configuration, exact: bool = True
     net, cosmo = network_of(cfg), cosmology_of(cfg)
     analysis = priors_of(cfg)[0]
     ev = jax.tree.map(jnp.asarray, cat.params)
-    full = fisher_matrix(ev, net, ALL_PARAMETERS)
+    every = waveform_parameters(net)
+    full = fisher_matrix(ev, net, every)
     out = {}
     for label, nuisance in MARGINALISATIONS.items():
         if nuisance is None:
             fim, flagged = jnp.asarray(cat.fisher), 0
         else:
-            m = marginal_fisher(full, ALL_PARAMETERS, PAPER_PARAMETERS, nuisance)
+            m = marginal_fisher(full, every, PAPER_PARAMETERS, nuisance)
             fim, flagged = m.fim, int(np.sum(np.asarray(m.ill_conditioned)))
         err = np.asarray(distance_error(fim, ev.dl, ev.v, analysis, cfg.method).sigma)
         sigma = np.asarray(total_error(err, cat.sigma_lens, cat.sigma_pv, cat.sigma_redshift))

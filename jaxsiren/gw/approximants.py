@@ -1,0 +1,253 @@
+r"""Waveform approximants by name: jaxsiren's TaylorF2 (the paper's) and ripple's IMR models.
+
+Every approximant gives the strain of one event in one interferometer,
+$\tilde h_I(f) = [F_I^+ \tilde h_+(f) + F_I^\times \tilde h_\times(f)]\,
+e^{2\pi i f (t_c - \hat n\cdot\vec r_I(t(f)))}$, with the patterns and the detector position
+taken at the time t(f) at which frequency f is emitted. The phase convention is the
+paper's and gwbench's ($e^{+i\Phi_{PN}}$); ripple's waveforms are given in LAL's
+($e^{-i\Phi}$), so they enter complex-conjugated.
+
+* ``"TaylorF2"``: `jaxsiren.gw.waveform` (paper Eq. 7): 3.5PN, non-spinning, no tides, cut
+  at 2 f_LSO, dated by the Newtonian t(f). The paper's default, bit for bit.
+* ``"IMRPhenomD"`` (Husa et al. 2016, PRD 93, 044006; Khan et al. 2016, PRD 93, 044007),
+  ``"IMRPhenomXAS"`` (Pratten et al. 2020, PRD 102, 064001): aligned-spin BBH (2,2) modes.
+* ``"IMRPhenomD_NRTidalv2"`` (Dietrich et al. 2019, PRD 100, 044003): IMRPhenomD with
+  tidal phase and amplitude corrections, for binaries with neutron stars.
+* ``"IMRPhenomXHM"`` (Garcia-Quiros et al. 2020, PRD 102, 064002): IMRPhenomXAS with the
+  (2,1), (3,3), (3,2) and (4,4) modes.
+
+All four come from ripple (``ripplegw``; Edwards et al. 2024, PRD 110, 064028), run to
+their own cut-off frequency (Mf = 0.2 for the PhenomD family, 0.3 for PhenomX), and are
+dated by the stationary-phase time $t(f) = t_c + \Psi'(f)/2\pi$ of their (2,2) phase,
+taken by forward-mode autodiff in f. The higher modes of IMRPhenomXHM are dated by the
+(2,2) mode's t(f) too (our approximation: it moves the antenna patterns of a BBH by the
+Earth's rotation during the ~0.1 s between a mode's and the (2,2)'s passage through f).
+"""
+
+import dataclasses
+import functools
+import importlib
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from jaxsiren.constants import MSUN_S
+from jaxsiren.gw.detectors import Detector, antenna_pattern, position, source_direction
+from jaxsiren.gw.waveform import SourceParams, f_lso, observation_time, spin_or_tide, strain, strain_envelope
+
+F_REF = 20.0
+"""Reference frequency of ripple's phases [Hz] (our choice). It moves where phi_c and the
+peak-aligned t_c are defined, so it changes no marginalised error."""
+
+ETA_SHRINK = 1e-12
+r"""ripple's waveforms read the mass difference $\delta = \sqrt{1 - 4\eta}$, whose derivative
+is infinite at $\eta = 1/4$ (autodiff gives NaN there). They are evaluated at
+$\eta (1 - 10^{-12})$ (our regularisation): $\delta \approx 10^{-6}$ at equal masses, a
+waveform change of order $10^{-12}$, and a finite $\partial h/\partial\eta$ that is the
+equal-mass limit of the derivative when the two bodies have equal spins and tides (h then
+reads $\delta^2$ alone). Where a model reads $\delta$ itself its $\eta$-derivative is
+infinite at $\eta = 1/4$ in the model, not in the code: IMRPhenomD_NRTidalv2's taper
+starts at a merger frequency fitted in $q = 1 + 2\delta + \dots$, so above ~1.5 kHz a BNS
+of exactly equal masses gets a derivative ~$1/\delta = 10^6$ times too large, and a
+Fisher matrix over eta that is not meaningful there. Give such a model eta < 1/4."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Approximant:
+    """A waveform model: what it reads, where it stops, and its strain in one detector."""
+
+    name: str
+    reads: tuple[str, ...]
+    """The spin and tide fields of `SourceParams` it depends on (the Fisher may take these)."""
+    dominant_mode: bool
+    r"""Only the (2, +-2) modes: $h_+ \propto (1+v^2)/2$, $h_\times \propto i v$ times one
+    complex function of f, so |h|^2 is (1+v^2)^2 P + 4 v^2 X (`polarisation_snr2`)."""
+    tidal: bool
+    f_upper: Callable[[SourceParams], Array]
+    """Its last frequency [Hz] (the inner products' top, before the noise curve's)."""
+    strain: Callable
+    """(ev, det, f, earth_rotation) -> complex strain [1/Hz] of one event (scalar fields)."""
+    envelope: Callable
+    """The strain without the phase factor that d_L, v and psi do not move (`strain_envelope`
+    for TaylorF2; the strain itself where computing the envelope would cost as much)."""
+    ripple: tuple[tuple[str, str], ...] = ()
+    """The ripple functions it calls, as (module under ``ripplegw.waveforms.cbc``, name)."""
+
+
+@functools.cache
+def _ripple(module: str, function: str) -> Callable:
+    """ripple's `function` of ``ripplegw.waveforms.cbc.<module>``, imported on first use:
+    ripple's package imports all its waveforms and scipy.interpolate (1.2 s), which a
+    TaylorF2 run never needs. `approximant` imports it, outside any trace: ripple builds
+    tables with jax.numpy at import, which inside a jit trace would become tracers."""
+    return getattr(importlib.import_module(f"ripplegw.waveforms.cbc.{module}"), function)
+
+
+def _eta_for_ripple(ev: SourceParams):
+    return jnp.asarray(ev.eta) * (1.0 - ETA_SHRINK)
+
+
+def _cut(m_f: float):
+    def f_upper(ev: SourceParams):
+        return m_f / (ev.total_mass * MSUN_S)
+
+    return f_upper
+
+
+def _with_exact_cut(gen, f_cut, f):
+    """ripple's h(f) [LAL convention] on nodes f of any spacing: evaluated at min(f, f_cut),
+    with two nodes 1 microHz apart put in front (then dropped). ripple's PhenomD family
+    puts its cut on the grid spacing f[1] - f[0]; with these nodes it is f_cut to 1e-6 Hz.
+    Beyond the cut the integrand has zero quadrature weight (`jaxsiren.gw.network`), and
+    the clamp keeps it, and its derivatives, finite there."""
+    f = jnp.minimum(f, 0.9999 * f_cut)
+    lead = jnp.stack([f[0] * 0.5, f[0] * 0.5 + 1e-6])
+    out = gen(jnp.concatenate([lead, f]))
+    return jax.tree.map(lambda h: h[2:], out)
+
+
+def _dated(h0_of, ev: SourceParams, f, earth_rotation: bool):
+    """(h0(f) in our convention, t(f) [s]) with $t = t_c + \\Psi'(f)/2\\pi$, $\\Psi = \\arg h_0$,
+    from one forward-mode pass in f (t = t_c without Earth rotation)."""
+    if not earth_rotation:
+        h0 = h0_of(f)
+        return h0, observation_time(ev, f, False)
+    h0, dh0 = jax.jvp(h0_of, (f,), (jnp.ones_like(f),))
+    a2 = h0.real**2 + h0.imag**2
+    # Psi' = Im(h0* h0')/|h0|^2; 0 where the amplitude vanishes (past a taper's end).
+    dpsi = jnp.where(a2 > 0.0, jnp.imag(jnp.conj(h0) * dh0) / jnp.where(a2 > 0.0, a2, 1.0), 0.0)
+    return h0, ev.tc + dpsi / (2.0 * jnp.pi)
+
+
+def _propagate(ev: SourceParams, det: Detector, f, t, h_plus, h_cross):
+    """$[F^+ h_+ + F^\\times h_\\times] e^{2\\pi i f (t_c - \\hat n\\cdot\\vec r(t))}$."""
+    f_plus, f_cross = antenna_pattern(det, ev.theta, ev.phi, ev.psi, t)
+    delay = jnp.sum(source_direction(ev.theta, ev.phi) * position(det, t), axis=-1)
+    return (f_plus * h_plus + f_cross * h_cross) * jnp.exp(2j * jnp.pi * f * (ev.tc - delay))
+
+
+def _dominant(ripple_h0, f_upper):
+    """The strain function of a (2,2)-mode ripple model `ripple_h0(ev, f)` (LAL convention)."""
+
+    def strain_of(ev: SourceParams, det: Detector, f, earth_rotation: bool = True):
+        shape = jnp.shape(f)
+        f = jnp.ravel(jnp.asarray(f))
+        f_cut = jax.lax.stop_gradient(f_upper(ev))
+
+        def h0_of(freq):  # ours = conj(LAL's), with phi_c applied here
+            return jnp.conj(_with_exact_cut(lambda x: ripple_h0(ev, x), f_cut, freq))
+
+        h0, t = _dated(h0_of, ev, f, earth_rotation)
+        h0 = h0 * jnp.exp(-2j * ev.phic)
+        v = ev.v
+        h = _propagate(ev, det, f, t, 0.5 * (1.0 + v**2) * h0, 1j * v * h0)
+        return h.reshape(shape)
+
+    return strain_of
+
+
+def _spins(ev):
+    return spin_or_tide(ev, "chi1"), spin_or_tide(ev, "chi2")
+
+
+def _phenom_d(ev, f):
+    p = [ev.mc, _eta_for_ripple(ev), *_spins(ev), ev.dl, 0.0, 0.0]
+    gen = _ripple(*_D)
+    return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF)
+
+
+def _phenom_xas(ev, f):
+    p = [ev.mc, _eta_for_ripple(ev), *_spins(ev), ev.dl, 0.0, 0.0]
+    gen = _ripple(*_XAS)
+    return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF)
+
+
+def _phenom_d_nrtidalv2(ev, f):
+    tides = spin_or_tide(ev, "lambda1"), spin_or_tide(ev, "lambda2")
+    p = [ev.mc, _eta_for_ripple(ev), *_spins(ev), *tides, ev.dl, 0.0, 0.0]
+    gen = _ripple(*_NRT)
+    return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF, use_lambda_tildes=False)
+
+
+def component_masses(ev: SourceParams):
+    """(m1, m2) [Msun, detector frame], m1 >= m2, at ripple's regularised eta (`ETA_SHRINK`)."""
+    eta = _eta_for_ripple(ev)
+    m = ev.total_mass
+    delta = jnp.sqrt(1.0 - 4.0 * eta)
+    return 0.5 * m * (1.0 + delta), 0.5 * m * (1.0 - delta)
+
+
+def _xhm_strain(ev: SourceParams, det: Detector, f, earth_rotation: bool = True):
+    shape = jnp.shape(f)
+    f = jnp.ravel(jnp.asarray(f))
+    f_cut = jax.lax.stop_gradient(_cut(0.3)(ev))
+    m1, m2 = component_masses(ev)
+    iota = jnp.arccos(jnp.clip(ev.v, -1.0, 1.0))
+
+    def polarisations(freq):
+        p = jnp.stack(jnp.broadcast_arrays(m1, m2, *_spins(ev), ev.dl, 0.0, ev.phic, iota))
+        gen = _ripple(*_XHM)
+        hp, hc = _with_exact_cut(lambda x: gen(x, p, F_REF), f_cut, freq)
+        return jnp.conj(hp), jnp.conj(hc)
+
+    # Dated by the (2,2) mode's t(f): XAS is XHM's (2,2) mode.
+    _, t = _dated(lambda x: jnp.conj(_with_exact_cut(lambda y: _phenom_xas(ev, y), f_cut, x)),
+                  ev, f, earth_rotation)  # fmt: skip
+    h_plus, h_cross = polarisations(f)
+    return _propagate(ev, det, f, t, h_plus, h_cross).reshape(shape)
+
+
+def _taylor_f2_upper(ev: SourceParams):
+    return f_lso(ev)
+
+
+def _ripple_dominant(name, gen, m_f, reads, tidal, module):
+    upper = _cut(m_f)
+    fn = _dominant(gen, upper)
+    return Approximant(name, reads, True, tidal, upper, fn, fn, (module,))
+
+
+_SPINS = ("chi1", "chi2")
+_D = ("IMRPhenomD.IMRPhenomD", "gen_IMRPhenomD")
+_XAS = ("IMRPhenomX.IMRPhenomXAS", "gen_IMRPhenomXAS")
+_NRT = ("IMRPhenom_NRTidal.IMRPhenomD_NRTidalv2", "gen_IMRPhenomD_NRTidalv2")
+_XHM = ("IMRPhenomX.IMRPhenomXHM", "gen_IMRPhenomXHM_hphc")
+WAVEFORMS: dict[str, Approximant] = {
+    "TaylorF2": Approximant("TaylorF2", (), True, False, _taylor_f2_upper, strain, strain_envelope),
+    "IMRPhenomD": _ripple_dominant("IMRPhenomD", _phenom_d, 0.2, _SPINS, False, _D),
+    "IMRPhenomXAS": _ripple_dominant("IMRPhenomXAS", _phenom_xas, 0.3, _SPINS, False, _XAS),
+    "IMRPhenomD_NRTidalv2": _ripple_dominant(
+        "IMRPhenomD_NRTidalv2", _phenom_d_nrtidalv2, 0.2, _SPINS + ("lambda1", "lambda2"), True, _NRT
+    ),
+    "IMRPhenomXHM": Approximant(
+        "IMRPhenomXHM", _SPINS, False, False, _cut(0.3), _xhm_strain, _xhm_strain, (_XHM, _XAS)
+    ),
+}
+DEFAULT_WAVEFORM = "TaylorF2"
+
+
+def approximant(name: str) -> Approximant:
+    """The waveform model called `name` (`WAVEFORMS`); a clear error listing them otherwise."""
+    if name not in WAVEFORMS:
+        raise ValueError(f"unknown waveform {name!r}; available waveforms are {sorted(WAVEFORMS)}")
+    model = WAVEFORMS[name]
+    for module, function in model.ripple:
+        _ripple(module, function)
+    return model
+
+
+def waveform_strain(
+    ev: SourceParams, det: Detector, f: Float[Array, "*f"], name: str = DEFAULT_WAVEFORM,
+    earth_rotation: bool = True,
+):  # fmt: skip
+    """Complex strain [1/Hz] of one event in `det` with the waveform called `name` (one
+    compiled program per waveform, detector noise and shape of f)."""
+    approximant(name)
+    return _waveform_strain(ev, det, f, name, earth_rotation)
+
+
+@functools.partial(jax.jit, static_argnames=("name", "earth_rotation"))
+def _waveform_strain(ev, det, f, name, earth_rotation):
+    return WAVEFORMS[name].strain(ev, det, f, earth_rotation)
