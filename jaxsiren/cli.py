@@ -30,8 +30,7 @@ import numpy as np
 
 STREAM_ABOVE = 100_000
 WAVEFORM_HELP = (
-    "the waveform model: TaylorF2 (the paper's), IMRPhenomD, IMRPhenomXAS, IMRPhenomD_NRTidalv2,"
-    " IMRPhenomXHM (the last four from ripple)"
+    "the waveform model: TaylorF2 (the paper's), or ripple's IMRPhenomD, IMRPhenomXAS or IMRPhenomD_NRTidalv2"
 )
 """Catalogs larger than this are streamed to a folder (`jaxsiren.sirens.stream`) by default."""
 

@@ -20,7 +20,7 @@ def test_config_name_lists_match_the_library():
     assert config.SITES == tuple(detectors.SITES)
     assert config.CURVES == tuple(psd.BUILTIN_CURVES)
     assert config.DEFAULT_THRESHOLDS == network_module.THRESHOLDS
-    assert config.WAVEFORMS == tuple(js.gw.approximants.WAVEFORMS)
+    assert config.WAVEFORMS == tuple(js.WAVEFORMS)
 
 
 @pytest.mark.parametrize("name", list(psd.BUILTIN_CURVES))

@@ -213,5 +213,3 @@ def test_bad_waveform_inputs_name_the_field():
         fisher_matrix(js.SourceParams(**BNS), js.network("ET"), ("dl", "chi1"))
     with pytest.raises(ValueError, match=r"does not depend on \['lambda1'\]"):
         fisher_matrix(js.SourceParams(**BNS), js.network("ET", waveform="IMRPhenomD"), ("lambda1",))
-    with pytest.raises(ValueError, match="higher modes"):
-        js.gw.network.polarisation_snr2(js.SourceParams(**BBH), js.network("ET", waveform="IMRPhenomXHM"))

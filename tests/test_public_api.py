@@ -10,8 +10,8 @@ import pytest
 
 import jaxsiren as js
 
-HEAVY = ("tinygp", "blackjax", "optimistix", "matplotlib")
-"""Libraries only the later layers need (GP, NUTS, design optimisation, figures)."""
+HEAVY = ("tinygp", "blackjax", "optimistix", "matplotlib", "ripplegw")
+"""Libraries only the later layers need (GP, NUTS, design optimisation, figures, IMR waveforms)."""
 
 
 def test_every_public_name_resolves_to_its_home():

@@ -13,15 +13,15 @@ paper's and gwbench's ($e^{+i\Phi_{PN}}$); ripple's waveforms are given in LAL's
   ``"IMRPhenomXAS"`` (Pratten et al. 2020, PRD 102, 064001): aligned-spin BBH (2,2) modes.
 * ``"IMRPhenomD_NRTidalv2"`` (Dietrich et al. 2019, PRD 100, 044003): IMRPhenomD with
   tidal phase and amplitude corrections, for binaries with neutron stars.
-* ``"IMRPhenomXHM"`` (Garcia-Quiros et al. 2020, PRD 102, 064002): IMRPhenomXAS with the
-  (2,1), (3,3), (3,2) and (4,4) modes.
 
-All four come from ripple (``ripplegw``; Edwards et al. 2024, PRD 110, 064028), run to
+Higher modes are not here yet: ripple 0.4.1's IMRPhenomXHM compiles one strain program in
+~100 s on 2 CPU cores, too slow for this package's tests; `Approximant.dominant_mode` is
+the contract a higher-mode model will break (`jaxsiren.gw.network.polarisation_snr2`).
+
+All three come from ripple (``ripplegw``; Edwards et al. 2023, arXiv:2302.05329), run to
 their own cut-off frequency (Mf = 0.2 for the PhenomD family, 0.3 for PhenomX), and are
 dated by the stationary-phase time $t(f) = t_c + \Psi'(f)/2\pi$ of their (2,2) phase,
-taken by forward-mode autodiff in f. The higher modes of IMRPhenomXHM are dated by the
-(2,2) mode's t(f) too (our approximation: it moves the antenna patterns of a BBH by the
-Earth's rotation during the ~0.1 s between a mode's and the (2,2)'s passage through f).
+taken by forward-mode autodiff in f.
 """
 
 import dataclasses
@@ -171,34 +171,6 @@ def _phenom_d_nrtidalv2(ev, f):
     return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF, use_lambda_tildes=False)
 
 
-def component_masses(ev: SourceParams):
-    """(m1, m2) [Msun, detector frame], m1 >= m2, at ripple's regularised eta (`ETA_SHRINK`)."""
-    eta = _eta_for_ripple(ev)
-    m = ev.total_mass
-    delta = jnp.sqrt(1.0 - 4.0 * eta)
-    return 0.5 * m * (1.0 + delta), 0.5 * m * (1.0 - delta)
-
-
-def _xhm_strain(ev: SourceParams, det: Detector, f, earth_rotation: bool = True):
-    shape = jnp.shape(f)
-    f = jnp.ravel(jnp.asarray(f))
-    f_cut = jax.lax.stop_gradient(_cut(0.3)(ev))
-    m1, m2 = component_masses(ev)
-    iota = jnp.arccos(jnp.clip(ev.v, -1.0, 1.0))
-
-    def polarisations(freq):
-        p = jnp.stack(jnp.broadcast_arrays(m1, m2, *_spins(ev), ev.dl, 0.0, ev.phic, iota))
-        gen = _ripple(*_XHM)
-        hp, hc = _with_exact_cut(lambda x: gen(x, p, F_REF), f_cut, freq)
-        return jnp.conj(hp), jnp.conj(hc)
-
-    # Dated by the (2,2) mode's t(f): XAS is XHM's (2,2) mode.
-    _, t = _dated(lambda x: jnp.conj(_with_exact_cut(lambda y: _phenom_xas(ev, y), f_cut, x)),
-                  ev, f, earth_rotation)  # fmt: skip
-    h_plus, h_cross = polarisations(f)
-    return _propagate(ev, det, f, t, h_plus, h_cross).reshape(shape)
-
-
 def _taylor_f2_upper(ev: SourceParams):
     return f_lso(ev)
 
@@ -213,16 +185,12 @@ _SPINS = ("chi1", "chi2")
 _D = ("IMRPhenomD.IMRPhenomD", "gen_IMRPhenomD")
 _XAS = ("IMRPhenomX.IMRPhenomXAS", "gen_IMRPhenomXAS")
 _NRT = ("IMRPhenom_NRTidal.IMRPhenomD_NRTidalv2", "gen_IMRPhenomD_NRTidalv2")
-_XHM = ("IMRPhenomX.IMRPhenomXHM", "gen_IMRPhenomXHM_hphc")
 WAVEFORMS: dict[str, Approximant] = {
     "TaylorF2": Approximant("TaylorF2", (), True, False, _taylor_f2_upper, strain, strain_envelope),
     "IMRPhenomD": _ripple_dominant("IMRPhenomD", _phenom_d, 0.2, _SPINS, False, _D),
     "IMRPhenomXAS": _ripple_dominant("IMRPhenomXAS", _phenom_xas, 0.3, _SPINS, False, _XAS),
     "IMRPhenomD_NRTidalv2": _ripple_dominant(
         "IMRPhenomD_NRTidalv2", _phenom_d_nrtidalv2, 0.2, _SPINS + ("lambda1", "lambda2"), True, _NRT
-    ),
-    "IMRPhenomXHM": Approximant(
-        "IMRPhenomXHM", _SPINS, False, False, _cut(0.3), _xhm_strain, _xhm_strain, (_XHM, _XAS)
     ),
 }
 DEFAULT_WAVEFORM = "TaylorF2"

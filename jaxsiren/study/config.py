@@ -20,7 +20,7 @@ CURVES = ("ET-D", "CE2-40-CBO", "ET-10-XYL", "ET-15-XYL", "CE-40", "CE-20", "A+"
           "Voyager-CBO")  # fmt: skip
 SHAPES = ("L", "triangle")
 # jaxsiren.gw.approximants.WAVEFORMS (kept equal by tests/test_any_network.py).
-WAVEFORMS = ("TaylorF2", "IMRPhenomD", "IMRPhenomXAS", "IMRPhenomD_NRTidalv2", "IMRPhenomXHM")
+WAVEFORMS = ("TaylorF2", "IMRPhenomD", "IMRPhenomXAS", "IMRPhenomD_NRTidalv2")
 # jaxsiren.sirens.counterpart.JETS, JET_LOCAL_RATES and INSTRUMENTS, and
 # jaxsiren.analysis.rates.DEFAULT_LOCAL_RATE (kept equal by tests/test_config.py).
 JETS = ("gaussian-gw170817", "power-law-salafia2023")
