@@ -187,3 +187,23 @@ def test_batches_grow_with_the_detection_fraction():
     assert next_batch(500, 500, 1000, 16384) == 4096  # 1,250 more sources at 50%
     assert next_batch(100, 0, 256, 16384) == 16384  # none yet: >= 1/256, capped
     assert next_batch(100, 0, 256, 1024) == 1024  # a user's smaller largest batch
+
+
+def test_imr_catalog_carries_spins_and_tides_through_its_file(tmp_path):
+    # A tidal IMR waveform on one ET interferometer, a population with spins and tides: the
+    # catalog selects and analyses with them, and its file keeps them.
+    net = js.network(js.et_triangle()[:1], waveform="IMRPhenomD_NRTidalv2")
+    cat = catalog.simulate_catalog(
+        jax.random.key(5), network=net, population=population.Population(spin_max=0.05, lambda_14=190.0),
+        prior=js.FaceOnPrior(0.05), cosmo=js.FlatLambdaCDM(H0=67.8, Om=0.308), snr_threshold=8.0,
+        n_events=16, batch_size=256,
+    )  # fmt: skip
+    assert set(cat.spins_tides()) == {"chi1", "chi2", "lambda1", "lambda2"}
+    # Its SNRs are those of its parameters (another batch shape: rounding apart).
+    np.testing.assert_allclose(np.asarray(js.snr(cat.params, net)), cat.snr, rtol=1e-13)
+    # Gamma_dd = rho^2/d_L^2 holds for any (2,2)-mode waveform (h is proportional to 1/d_L).
+    np.testing.assert_allclose(cat.fisher_dl_dl, cat.snr**2 / cat.dl**2, rtol=1e-11)
+    back = catalog_io.read_catalog(catalog_io.write_catalog(cat, tmp_path / "imr.csv"))
+    for f in ("chi1", "lambda2"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(cat, f))
+    assert back.subset(np.arange(3)).chi2.shape == (3,)

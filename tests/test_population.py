@@ -156,3 +156,29 @@ def test_population_validation():
         population.Population(mass_std=-0.1)
     with pytest.raises(ValueError, match="z_max"):
         population.Population(z_max=50.0)
+
+
+def test_spins_and_tides_are_drawn_beside_the_paper_sources(draws, cosmo):
+    pop, table, src = draws
+    spun = population.Population(spin_max=0.05, lambda_14=190.0)
+    idx = jnp.arange(4096)
+    got = population.draw_sources(jax.random.key(11), idx, table, spun, js.FaceOnPrior(0.05), cosmo)
+    # The paper's fields are the sources without spins, bit for bit (spins from their own key).
+    for f in js.SOURCE_FIELDS[:9]:
+        np.testing.assert_array_equal(getattr(got.params, f), np.asarray(getattr(src.params, f))[:4096])
+    assert all(getattr(src.params, f) is None for f in ("chi1", "chi2", "lambda1", "lambda2"))
+    chi = np.concatenate([np.asarray(got.params.chi1), np.asarray(got.params.chi2)])
+    # Uniform on [-0.05, 0.05]: KS (fails at p < 1e-3 once in a thousand seeds).
+    assert stats.kstest(chi, "uniform", args=(-0.05, 0.1)).pvalue > 1e-3
+    # Lambda = 190 (1.4/m)^6 of the source-frame masses, the heavier body first.
+    p = got.params
+    m = np.asarray(p.mc) / (1 + np.asarray(got.z)) * np.asarray(p.eta) ** -0.6
+    delta = np.sqrt(1 - 4 * np.asarray(p.eta))
+    m1, m2 = m * (1 + delta) / 2, m * (1 - delta) / 2
+    np.testing.assert_allclose(p.lambda1, 190.0 * (1.4 / m1) ** 6, rtol=1e-12)
+    np.testing.assert_allclose(p.lambda2, 190.0 * (1.4 / m2) ** 6, rtol=1e-12)
+    assert np.all(np.asarray(p.lambda1) <= np.asarray(p.lambda2))
+    with pytest.raises(ValueError, match="spin_max"):
+        population.Population(spin_max=1.5)
+    with pytest.raises(ValueError, match="lambda_14"):
+        population.Population(lambda_14=-1.0)

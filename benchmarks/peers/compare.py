@@ -95,13 +95,17 @@ def main():
         "(GWFAST, which also turns the Earth once per 86400 s) at most.",
         END,
     ]
+    write_section(lines, BEGIN, END, "## Side by side with GWFAST and gwbench (`benchmarks/peers/`)")
+
+
+def write_section(lines, begin, end, heading):
+    """Put `lines` (from `begin` to `end`) into benchmarks/README.md, replacing the text
+    between the markers, or under `heading` at the end the first time; and print them."""
     text = README.read_text()
-    if BEGIN in text:
-        head, rest = text.split(BEGIN, 1)
-        tail = rest.split(END, 1)[1]
-        text = head + "\n".join(lines) + tail
+    if begin in text:
+        head, rest = text.split(begin, 1)
+        text = head + "\n".join(lines) + rest.split(end, 1)[1]
     else:
-        heading = "## Side by side with GWFAST and gwbench (`benchmarks/peers/`)"
         text = text.rstrip("\n") + f"\n\n{heading}\n\n" + "\n".join(lines) + "\n"
     README.write_text(text)
     print("\n".join(lines))

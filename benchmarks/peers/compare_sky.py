@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-README = HERE.parent / "README.md"
+sys.path.insert(0, str(HERE))
+from compare import write_section  # noqa: E402
+
 BEGIN, END = "<!-- sky:begin -->", "<!-- sky:end -->"
 MEDIAN_BOUND, EVENT_BOUND = 0.01, 0.05
 
@@ -52,14 +54,9 @@ def main():
         err = np.asarray(gwf["inversion_error"])
         lines += [f"| {i} | {snr[i]:.1f} | {a[i]:.4g} | {b[i]:.4g} | {err[i]:.1e} |" for i in far]
     lines.append(END)
-    text = README.read_text()
-    if BEGIN in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + "\n".join(lines) + rest.split(END, 1)[1]
-    else:
-        text = text.rstrip() + "\n\n" + "\n".join(lines) + "\n"
-    README.write_text(text)
-    print("\n".join(lines))
+    write_section(
+        lines, BEGIN, END, "## Sky areas side by side with GWFAST (`benchmarks/peers/compare_sky.py`)"
+    )
     if np.median(rel) > MEDIAN_BOUND:
         sys.exit(f"median |GWFAST/jaxsiren - 1| = {np.median(rel):.2e} exceeds {MEDIAN_BOUND}")
 

@@ -2,6 +2,12 @@
 
 Run in GWFAST's own venv (make_venvs.sh):
   benchmarks/peers/.venvs/gwfast/bin/python benchmarks/peers/run_gwfast.py [--res 1000]
+  ... run_gwfast.py --waveform IMRPhenomD --population bbh   (events.py with the same flags first)
+
+With --waveform IMRPhenomD or IMRPhenomD_NRTidalv2: GWFAST's own implementations of those
+(cut at Mf = 0.2, like ripple's), spins chi1z, chi2z and Lambda1, Lambda2 from the events,
+and its full Fisher's marginalised sigma(d_L)/d_L and sigma(v) too (GWFAST's 11 or 13
+parameters, tides as LambdaTilde and deltaLambda: reparametrisations of jaxsiren's).
 
 Same network as jaxsiren's "ET+CE": the ET triangle ('T' at the ET1 site, arm bisector
 gamma + 30 deg from East) and the two CE L's (bisector gamma + 45 deg), with jaxsiren's
@@ -29,16 +35,16 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import numpy as np
+from gwfast import waveforms
 from gwfast.network import DetNet
 from gwfast.signal import GWSignal
-from gwfast.waveforms import TaylorF2_RestrictedPN
 
 HERE = Path(__file__).resolve().parent
 
 
-def build(detectors, rotation):
+def build(detectors, rotation, waveform="TaylorF2"):
     """A GWFAST DetNet of jaxsiren's detectors (a triangle counted once)."""
-    wf = TaylorF2_RestrictedPN()
+    wf = waveforms.TaylorF2_RestrictedPN() if waveform == "TaylorF2" else getattr(waveforms, waveform)()
     signals, seen = {}, set()
     for d in detectors:
         site = (round(d["latitude_deg"], 9), round(d["longitude_deg"], 9))
@@ -76,8 +82,9 @@ def params(e):
         "psi": np.array(e["psi"]),
         "tcoal": np.array(e["tc_sidereal_days"]),
         "Phicoal": np.array(e["phic"]),
-        "chi1z": np.zeros(n),
-        "chi2z": np.zeros(n),
+        "chi1z": np.array(e.get("chi1", np.zeros(n))),
+        "chi2z": np.array(e.get("chi2", np.zeros(n))),
+        **({"Lambda1": np.array(e["lambda1"]), "Lambda2": np.array(e["lambda2"])} if "lambda1" in e else {}),
     }
 
 
@@ -104,17 +111,25 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--res", type=int, default=1000, help="GWFAST frequency points (its default 1000)")
     parser.add_argument("--timing-events", type=int, default=10)
+    parser.add_argument("--waveform", default="TaylorF2")
+    parser.add_argument("--population", choices=("bns", "bbh"), default="bns")
     args = parser.parse_args()
-    spec = json.loads((HERE / "events.json").read_text())
+    suffix = "" if args.waveform == "TaylorF2" else f"_{args.waveform}_{args.population}"
+    spec = json.loads((HERE / f"events{suffix}.json").read_text())
     p = params(spec["events"])
     out = {"code": "gwfast", "version": "1.1.2", "res": args.res}
     for rot in (True, False):
         tag = "rot" if rot else "norot"
-        net = build(spec["network"], rot)
+        net = build(spec["network"], rot, args.waveform)
         out[f"snr_{tag}"] = np.asarray(net.SNR(p, res=args.res)).tolist()
         fim = np.asarray(net.FisherMatr(p, res=args.res))
         out[f"fisher_dl_v_{tag}"] = dl_v_block(fim, p["iota"]).tolist()
-    net = build(spec["network"], True)
+        if suffix and rot:
+            cov = np.linalg.inv(np.moveaxis(fim, -1, 0))
+            i_dl, i_iota = 2, 5  # dL [Gpc] and iota; sigma(v) = sin(iota) sigma(iota)
+            out["sigma_dl_over_dl"] = (cov[:, i_dl, i_dl] ** 0.5 / p["dL"]).tolist()
+            out["sigma_v"] = (cov[:, i_iota, i_iota] ** 0.5 * np.sin(p["iota"])).tolist()
+    net = build(spec["network"], True, args.waveform)
     m = args.timing_events
     sub = {k: v[:m] for k, v in p.items()}
     out["s_per_event"] = {
@@ -123,7 +138,9 @@ def main():
     }
     out["s_per_event"]["fisher_dl_v"] = out["s_per_event"]["fisher_full"]
     out["full_parameters"] = "Mc eta dL theta phi iota psi tcoal Phicoal chi1z chi2z".split()
-    (HERE / f"results_gwfast_res{args.res}.json").write_text(json.dumps(out))
+    if "Tidal" in args.waveform:
+        out["full_parameters"] += ["LambdaTilde", "deltaLambda"]
+    (HERE / f"results_gwfast_res{args.res}{suffix}.json").write_text(json.dumps(out))
     print(json.dumps(out["s_per_event"]))
 
 

@@ -28,6 +28,7 @@ import dataclasses
 import functools
 import importlib
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -74,6 +75,10 @@ class Approximant:
     for TaylorF2; the strain itself where computing the envelope would cost as much)."""
     ripple: tuple[tuple[str, str], ...] = ()
     """The ripple functions it calls, as (module under ``ripplegw.waveforms.cbc``, name)."""
+    source: Callable | None = None
+    """(ev, f [1-D], earth_rotation) -> `Polarisations`: the part of `strain` that no
+    detector changes, which detectors sharing a frequency grid then share (`project`);
+    None where `strain` is cheaper whole (TaylorF2's closed form)."""
 
 
 @functools.cache
@@ -121,19 +126,29 @@ def _dated(h0_of, ev: SourceParams, f, earth_rotation: bool):
     return h0, ev.tc + dpsi / (2.0 * jnp.pi)
 
 
-def _propagate(ev: SourceParams, det: Detector, f, t, h_plus, h_cross):
-    """$[F^+ h_+ + F^\\times h_\\times] e^{2\\pi i f (t_c - \\hat n\\cdot\\vec r(t))}$."""
-    f_plus, f_cross = antenna_pattern(det, ev.theta, ev.phi, ev.psi, t)
-    delay = jnp.sum(source_direction(ev.theta, ev.phi) * position(det, t), axis=-1)
-    return (f_plus * h_plus + f_cross * h_cross) * jnp.exp(2j * jnp.pi * f * (ev.tc - delay))
+class Polarisations(NamedTuple):
+    """What a waveform gives before any detector: $h_+(f)$ and $h_\\times(f)$ [1/Hz] at the
+    geocentre, and the time t(f) [s] at which each frequency is emitted."""
+
+    h_plus: Array
+    h_cross: Array
+    t: Array
+
+
+def project(ev: SourceParams, det: Detector, f, pol: Polarisations):
+    """The strain in `det`: $[F^+ h_+ + F^\\times h_\\times] e^{2\\pi i f (t_c - \\hat n
+    \\cdot\\vec r(t))}$, with the patterns and position at each frequency's t(f)."""
+    f_plus, f_cross = antenna_pattern(det, ev.theta, ev.phi, ev.psi, pol.t)
+    delay = jnp.sum(source_direction(ev.theta, ev.phi) * position(det, pol.t), axis=-1)
+    phase = jnp.exp(2j * jnp.pi * f * (ev.tc - delay))
+    return (f_plus * pol.h_plus + f_cross * pol.h_cross) * phase
 
 
 def _dominant(ripple_h0, f_upper):
-    """The strain function of a (2,2)-mode ripple model `ripple_h0(ev, f)` (LAL convention)."""
+    """The detector-independent `Polarisations` of a (2,2)-mode ripple model
+    `ripple_h0(ev, f)` (LAL convention), on 1-D frequencies f."""
 
-    def strain_of(ev: SourceParams, det: Detector, f, earth_rotation: bool = True):
-        shape = jnp.shape(f)
-        f = jnp.ravel(jnp.asarray(f))
+    def source(ev: SourceParams, f, earth_rotation: bool = True) -> Polarisations:
         f_cut = jax.lax.stop_gradient(f_upper(ev))
 
         def h0_of(freq):  # ours = conj(LAL's), with phi_c applied here
@@ -141,9 +156,18 @@ def _dominant(ripple_h0, f_upper):
 
         h0, t = _dated(h0_of, ev, f, earth_rotation)
         h0 = h0 * jnp.exp(-2j * ev.phic)
-        v = ev.v
-        h = _propagate(ev, det, f, t, 0.5 * (1.0 + v**2) * h0, 1j * v * h0)
-        return h.reshape(shape)
+        return Polarisations(0.5 * (1.0 + ev.v**2) * h0, 1j * ev.v * h0, t)
+
+    return source
+
+
+def _projected(source):
+    """A strain function (ev, det, f of any shape, earth_rotation) from a `source`."""
+
+    def strain_of(ev: SourceParams, det: Detector, f, earth_rotation: bool = True):
+        shape = jnp.shape(f)
+        f = jnp.ravel(jnp.asarray(f))
+        return project(ev, det, f, source(ev, f, earth_rotation)).reshape(shape)
 
     return strain_of
 
@@ -177,8 +201,9 @@ def _taylor_f2_upper(ev: SourceParams):
 
 def _ripple_dominant(name, gen, m_f, reads, tidal, module):
     upper = _cut(m_f)
-    fn = _dominant(gen, upper)
-    return Approximant(name, reads, True, tidal, upper, fn, fn, (module,))
+    source = _dominant(gen, upper)
+    fn = _projected(source)
+    return Approximant(name, reads, True, tidal, upper, fn, fn, (module,), source)
 
 
 _SPINS = ("chi1", "chi2")

@@ -30,7 +30,7 @@ from jaxtyping import Array, Float
 
 from jaxsiren._checks import is_concrete, require_x64
 from jaxsiren._chunks import DEFAULT_CHUNK, broadcast_flat, event_mesh, map_chunks, to_device
-from jaxsiren.gw.approximants import DEFAULT_WAVEFORM, approximant
+from jaxsiren.gw.approximants import DEFAULT_WAVEFORM, approximant, project
 from jaxsiren.gw.detectors import Detector, cosmic_explorer, et_2l, et_triangle, site_detectors
 from jaxsiren.gw.psd import ProductGrid, inverse_asd, product_grid, product_weights, stack_grids
 from jaxsiren.gw.waveform import SOURCE_FIELDS, SourceParams
@@ -227,33 +227,45 @@ def whitened_strain(
     model = approximant(net.waveform)
     f_up = jax.lax.stop_gradient(model.f_upper(ev))
     strain_of = model.strain if phase else model.envelope
+
+    def signal(det, f, pol):
+        """The strain in `det` on nodes f: whole, or projected from the waveform's `source`."""
+        return strain_of(ev, det, f, earth_rotation) if pol is None else project(ev, det, f, pol)
+
+    def source(f):
+        return None if model.source is None else model.source(ev, f, earth_rotation)
+
     if net.grids is None or not vmap_detectors:
         # Detectors of one noise curve share its product-rule nodes and weights: each
         # distinct grid is computed once per event (its weights are ~70% of a detector's
-        # traced program), not once per detector.
+        # traced program), not once per detector; so is a waveform's `source` on it.
         grids = {}
         rows = []
         for k, det in enumerate(net.detectors):
             key = k if net.grids is None else net.grid_of[k]
             if key not in grids:
-                grids[key] = _unit_grid(net, k, f_up)
-            f, weight = grids[key]
-            rows.append(weight / det.noise_scale * strain_of(ev, det, f, earth_rotation))
+                f, weight = _unit_grid(net, k, f_up)
+                grids[key] = f, weight, source(f)
+            f, weight, pol = grids[key]
+            rows.append(weight / det.noise_scale * signal(det, f, pol))
         return jnp.stack(rows)
     first = net.detectors[0]
 
-    def one(grid, geometry):
+    def one(grid, pol, geometry):
         lon, lat, gamma, zeta, scale = geometry
         # Only the geometry enters `strain`; the noise enters through `grid`.
         det = Detector(first.name, lon, lat, gamma, zeta, first.noise, scale)
         f, root = _product_root(grid, net.f_low, f_up)
-        return root / scale * strain_of(ev, det, f, earth_rotation)
+        return root / scale * signal(det, f, pol)
 
-    grids = jax.tree.map(lambda x: x[np.asarray(net.grid_of)], net.grids)
+    rows = np.asarray(net.grid_of)
+    grids = jax.tree.map(lambda x: x[rows], net.grids)
+    # A waveform's source once per distinct grid (vmapped over them), then to each detector.
+    pols = None if model.source is None else jax.vmap(source)(jnp.exp(jnp.asarray(net.grids.u_nodes)))
     geometry = tuple(
         jnp.stack([jnp.asarray(getattr(d, a), dtype=float) for d in net.detectors]) for a in _GEOMETRY
     )
-    return jax.vmap(one)(grids, geometry)
+    return jax.vmap(one)(grids, jax.tree.map(lambda x: x[rows], pols), geometry)
 
 
 def detectors_by_vmap(chunk) -> bool:

@@ -71,6 +71,9 @@ OPTIONAL_COLUMNS = ("sigma_pv_Mpc", "sigma_redshift_Mpc", "detectors_on")
 SKY_COLUMN = "omega90_deg2"
 """The sky-area column, present only in catalogs simulated with ``sky_areas=True``."""
 SKY_CL = 0.9
+SPIN_TIDE_COLUMNS = ("chi1", "chi2", "lambda1", "lambda2")
+"""Aligned spins and tidal deformabilities (dimensionless), present only in catalogs whose
+population draws them (`Population.spin_max`, `lambda_14`)."""
 FORMAT = "jaxsiren-catalog-1"
 
 
@@ -122,10 +125,23 @@ class Catalog:
     """90% sky area [deg^2] from the GW signal alone (`sky_area` of the full Fisher matrix
     of the detectors on, the nuisance priors but the sky's); None unless asked for."""
 
+    chi1: np.ndarray | None = None
+    """Aligned spins and tidal deformabilities of the events (`SPIN_TIDE_COLUMNS`); None
+    where the population draws none (their value is then 0)."""
+    chi2: np.ndarray | None = None
+    lambda1: np.ndarray | None = None
+    lambda2: np.ndarray | None = None
+
     def columns(self) -> dict[str, np.ndarray]:
-        """Every column by file name (units in the name), the sky area's if present."""
+        """Every column by file name (units in the name), the sky area's, spins' and tides'
+        if present."""
         cols = {name: getattr(self, field) for name, field in COLUMNS.items()}
+        cols.update((name, x) for name, x in self.spins_tides().items())
         return cols if self.omega90 is None else {**cols, SKY_COLUMN: self.omega90}
+
+    def spins_tides(self) -> dict[str, np.ndarray]:
+        """The spin and tide columns the catalog has, by name."""
+        return {f: getattr(self, f) for f in SPIN_TIDE_COLUMNS if getattr(self, f) is not None}
 
     def __len__(self) -> int:
         return int(self.z.shape[0])
@@ -149,9 +165,7 @@ class Catalog:
     @property
     def params(self) -> SourceParams:
         """The events' source parameters (numpy arrays), for the Fisher and SNR functions."""
-        # Spins and tides are not catalog columns (the BNS population draws none): None, 0.
-        fields = [f for f in SourceParams.__dataclass_fields__ if hasattr(self, f)]
-        return SourceParams(**{f: getattr(self, f) for f in fields})
+        return SourceParams(**{f: getattr(self, f) for f in SourceParams.__dataclass_fields__})
 
     def snr_stats(self) -> tuple[float, float]:
         """(mean, standard deviation) of the detected SNRs."""
@@ -161,7 +175,8 @@ class Catalog:
         """The events at `idx` (n_drawn and metadata unchanged)."""
         arrays = {f: getattr(self, f)[idx] for f in COLUMNS.values()}
         sky = None if self.omega90 is None else self.omega90[idx]
-        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata, omega90=sky)
+        extra = {f: x[idx] for f, x in self.spins_tides().items()}
+        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata, omega90=sky, **extra)
 
 
 def _grb_detected(key, idx: np.ndarray, src: Sources, jet: Jet, inst: Instrument) -> np.ndarray:
@@ -371,6 +386,7 @@ def simulate_catalog(
             **(metadata or {}),
         },
         omega90=omega90,
+        **{f: np.asarray(getattr(params, f)) for f in SPIN_TIDE_COLUMNS if getattr(params, f) is not None},
     )
 
 

@@ -3,7 +3,7 @@
 The first line of a CSV is ``# {metadata}`` as JSON; an .npz holds the metadata as a JSON
 string beside one array per column. Columns a catalog written by an earlier version lacks
 are read as the earlier version meant them (`OPTIONAL_COLUMNS`); the sky-area column is
-written only by catalogs that have one (`Catalog.omega90`).
+written only by catalogs that have one (`Catalog.omega90`), and so are the spins' and tides'.
 """
 
 import csv
@@ -15,7 +15,7 @@ import numpy as np
 
 from jaxsiren._io import atomic_write
 from jaxsiren.gw.duty_cycle import ALL_ON
-from jaxsiren.sirens.catalog import COLUMNS, FORMAT, OPTIONAL_COLUMNS, SKY_COLUMN, Catalog
+from jaxsiren.sirens.catalog import COLUMNS, FORMAT, OPTIONAL_COLUMNS, SKY_COLUMN, SPIN_TIDE_COLUMNS, Catalog
 
 
 def write_catalog(cat: Catalog, path: str | Path) -> Path:
@@ -46,7 +46,7 @@ def read_catalog(path: str | Path) -> Catalog:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no catalog file at {path}")
-    names = (*COLUMNS, SKY_COLUMN)
+    names = (*COLUMNS, SKY_COLUMN, *SPIN_TIDE_COLUMNS)
     try:
         if path.suffix == ".npz":
             with np.load(path, allow_pickle=False) as data:
@@ -78,7 +78,8 @@ def read_catalog(path: str | Path) -> Catalog:
         raise ValueError(f"malformed catalog {path}: format {meta.get('format')!r}, expected {FORMAT!r}")
     n_drawn = int(meta.pop("n_drawn"))
     meta.pop("n_events", None)
-    return Catalog(**arrays, n_drawn=n_drawn, metadata=meta, omega90=present.get(SKY_COLUMN))
+    extra = {f: present[f] for f in SPIN_TIDE_COLUMNS if f in present}
+    return Catalog(**arrays, n_drawn=n_drawn, metadata=meta, omega90=present.get(SKY_COLUMN), **extra)
 
 
 __all__ = ["read_catalog", "write_catalog"]

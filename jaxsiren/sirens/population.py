@@ -141,12 +141,28 @@ class Population(eqx.Module):
     """Standard deviation of the neutron-star mass [Msun]."""
     z_max: float = 10.0
     """Sources are drawn on (0, z_max) (paper: 10)."""
+    spin_max: float = 0.0
+    """Aligned spins chi1, chi2 uniform in [-spin_max, spin_max]; 0: none drawn (the paper's).
+    0.05 is the LVK low-spin prior for Galactic-like BNS (Abbott et al. 2019, PRX 9,
+    011001, Sec. II)."""
+    lambda_14: float = 0.0
+    """Tidal deformability of a 1.4 Msun star; each star gets Lambda(m) = lambda_14 (1.4
+    Msun / m)^6 of its source-frame mass m (the m^-6 scaling of De et al. 2018, PRL 121,
+    091102, Eq. 7: Lambda_1 = q^6 Lambda_2 for a common equation of state). 0: none drawn.
+    190 is the GW170817 median (Abbott et al. 2018, PRL 121, 161101)."""
 
     def __check_init__(self):
         check_range("t_min_gyr [Gyr]", self.t_min_gyr, 0.0, 1.0, lo_open=True)
         check_range("mass_mean [Msun]", self.mass_mean, 0.5, 3.0)
         check_range("mass_std [Msun]", self.mass_std, 0.0, 1.0)
         check_range("z_max", self.z_max, 0.0, 20.0, lo_open=True)
+        check_range("spin_max", self.spin_max, 0.0, 1.0)
+        check_range("lambda_14", self.lambda_14, 0.0, 5000.0)
+
+    @property
+    def draws_spins_or_tides(self) -> bool:
+        """Whether sources carry spins or tides: a setting > 0, or a traced one (a knob)."""
+        return any(not is_concrete(x) or float(x) > 0 for x in (self.spin_max, self.lambda_14))
 
 
 def _time_table(cosmo: Cosmology):
@@ -250,7 +266,8 @@ def draw_sources(
     `SOURCE_CHUNK`).
     Redshift by inverse CDF; source-frame masses N(mass_mean, mass_std) each; isotropic
     sky; psi in (0, pi); t_c over one sidereal day; phi_c in (0, 2 pi); v from
-    `inclination.sample`.
+    `inclination.sample`; spins and tides as `Population.spin_max` and `lambda_14` (only
+    where set: then from a third key per source, so the other draws stay as without them).
     """
     # Two programs: everything but v (the same for every prior and population: the SFR is
     # in `table`, only the masses enter as numbers), then v from each source's own key by
@@ -258,12 +275,42 @@ def draw_sources(
     masses = as_traced((pop.mass_mean, pop.mass_std))
     shared = (table, masses, as_traced(cosmo))
     inclination = as_traced(inclination)
+    knobs = as_traced((pop.spin_max, pop.lambda_14))
     if not is_concrete(index):  # inside a caller's trace: one program over the batch
-        return _draw(key, index, shared, inclination)
+        src = _draw(key, index, shared, inclination)
+        extra = _draw_spins_tides(key, index, src, knobs) if pop.draws_spins_or_tides else {}
+        return dataclasses.replace(src, params=dataclasses.replace(src.params, **extra))
     index = np.asarray(index)
     if index.shape[0] == 0:
         raise ValueError("index: no sources to draw (an empty batch)")
-    return in_blocks(lambda b: _draw(key, jnp.asarray(b), shared, inclination), index, DRAW_BLOCK, jnp)
+    src = in_blocks(lambda b: _draw(key, jnp.asarray(b), shared, inclination), index, DRAW_BLOCK, jnp)
+    if not pop.draws_spins_or_tides:
+        return src
+    extra = in_blocks(lambda b: _draw_spins_tides(key, *b, knobs), (jnp.asarray(index), src), DRAW_BLOCK, jnp)
+    return dataclasses.replace(src, params=dataclasses.replace(src.params, **extra))
+
+
+@jit
+def _draw_spins_tides(key, index, src: Sources, knobs) -> dict:
+    """chi1, chi2 ~ U(-spin_max, spin_max) from key fold_in(fold_in(key, i), SPIN_KEY) and
+    Lambda(m) of the source-frame masses (from M_c, eta and z), heavier body first."""
+    spin_max, lambda_14 = knobs
+
+    def one(i, mc, eta, z):
+        k = jax.random.split(jax.random.fold_in(jax.random.fold_in(key, i), SPIN_KEY))
+        chi = spin_max * jax.random.uniform(k[0], (2,), minval=-1.0, maxval=1.0)
+        m = mc / (1.0 + z) * eta**-0.6
+        delta = jnp.sqrt(jnp.maximum(1.0 - 4.0 * eta, 0.0))
+        m1, m2 = 0.5 * m * (1.0 + delta), 0.5 * m * (1.0 - delta)
+        return {"chi1": chi[0], "chi2": chi[1], "lambda1": lambda_14 * (1.4 / m1) ** 6,
+                "lambda2": lambda_14 * (1.4 / m2) ** 6}  # fmt: skip
+
+    p = src.params
+    return jax.vmap(one)(index, p.mc, p.eta, src.z)
+
+
+SPIN_KEY = 1_000_003
+"""Tag folded into a source's key for its spins (draws no other field uses)."""
 
 
 def _draw(key, index, shared, inclination) -> Sources:

@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from jaxsiren._io import atomic_write, process_0_value, unreadable
-from jaxsiren.sirens.catalog import COLUMNS, SKY_COLUMN, Catalog, simulate_catalog
+from jaxsiren.sirens.catalog import COLUMNS, SKY_COLUMN, SPIN_TIDE_COLUMNS, Catalog, simulate_catalog
 
 FORMAT = "jaxsiren-stream-1"
 INDEX = "index.json"
@@ -179,11 +179,20 @@ class StreamedCatalog:
         The parts are memory-mapped; the concatenation is one array of N values (8 MB per
         10^6 events)."""
         names = {**{f: n for n, f in COLUMNS.items()}, "omega90": SKY_COLUMN}
+        names.update((f, f) for f in self.spin_tide_fields)
         if field not in names:
             raise ValueError(f"unknown column {field!r}; one of {sorted(names)}")
         if field == "omega90" and not self.has_sky_areas:
             raise ValueError("this catalog has no sky areas: simulate it with sky_areas = true")
         return np.concatenate([self._load(p["name"], names[field]) for p in self.index["parts"]])
+
+    @property
+    def spin_tide_fields(self) -> tuple[str, ...]:
+        """The spin and tide columns the parts hold (those the population draws)."""
+        parts = self.index["parts"]
+        return tuple(
+            f for f in SPIN_TIDE_COLUMNS if parts and (self.path / parts[0]["name"] / f"{f}.npy").is_file()
+        )
 
     @property
     def has_sky_areas(self) -> bool:
@@ -202,13 +211,15 @@ class StreamedCatalog:
         for p in self.index["parts"]:
             arrays = {field: self._load(p["name"], name) for name, field in COLUMNS.items()}
             sky = self._load(p["name"], SKY_COLUMN) if self.has_sky_areas else None
-            yield Catalog(**arrays, n_drawn=p["n_drawn"], metadata=self.metadata, omega90=sky)
+            extra = {f: self._load(p["name"], f) for f in self.spin_tide_fields}
+            yield Catalog(**arrays, n_drawn=p["n_drawn"], metadata=self.metadata, omega90=sky, **extra)
 
     def to_catalog(self) -> Catalog:
         """All parts joined into one in-memory `Catalog` (n_drawn summed over parts)."""
         arrays = {field: self.column(field) for field in COLUMNS.values()}
         sky = self.column("omega90") if self.has_sky_areas else None
-        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata, omega90=sky)
+        extra = {f: self.column(f) for f in self.spin_tide_fields}
+        return Catalog(**arrays, n_drawn=self.n_drawn, metadata=self.metadata, omega90=sky, **extra)
 
 
 def open_stream(path: str | Path) -> StreamedCatalog:

@@ -38,7 +38,10 @@ def cosmology_of(cfg: Configuration) -> FlatLambdaCDM:
 
 def population_of(cfg: Configuration) -> Population:
     sfr = FiducialSFR(pop3=cfg.pop3) if cfg.sfr == "fiducial" else SFR_MODELS[cfg.sfr]()
-    return Population(sfr=sfr, mass_mean=cfg.mass_mean, mass_std=cfg.mass_std, z_max=cfg.z_max)
+    return Population(
+        sfr=sfr, mass_mean=cfg.mass_mean, mass_std=cfg.mass_std, z_max=cfg.z_max,
+        spin_max=cfg.spin_max or 0.0, lambda_14=cfg.lambda_14 or 0.0,
+    )  # fmt: skip
 
 
 def priors_of(cfg: Configuration) -> tuple[Prior, Prior]:

@@ -195,6 +195,12 @@ class Configuration:
     sky_areas: bool = False
     """Give each catalog event its 90% sky area (`Catalog.omega90`; a 9x9 Fisher matrix
     per event, ~20x the paper's (d_L, v) block)."""
+    spin_max: float | None = None
+    """BNS aligned spins uniform in [-spin_max, spin_max] (`Population.spin_max`; None: no
+    spins, the paper's). Only a waveform that reads spins sees them."""
+    lambda_14: float | None = None
+    """Tidal deformability of a 1.4 Msun star, Lambda(m) = lambda_14 (1.4/m)^6
+    (`Population.lambda_14`; None: no tides). Only a tidal waveform sees it."""
     waveform: str | None = None
     """The waveform model (`jaxsiren.gw.approximants.WAVEFORMS`: "IMRPhenomD_NRTidalv2", ...);
     None: TaylorF2 to 2 f_LSO, the paper's."""
@@ -278,6 +284,10 @@ class Configuration:
             _number("duty_cycle", self.duty_cycle, 0.0, 1.0)
         if not isinstance(self.sky_areas, bool):
             raise bad("sky_areas", "true or false")
+        if self.spin_max is not None:
+            _number("spin_max", self.spin_max, 0.0, 1.0)
+        if self.lambda_14 is not None:
+            _number("lambda_14", self.lambda_14, 0.0, 5000.0)
         if self.waveform is not None and self.waveform not in WAVEFORMS:
             raise bad("waveform", f"one of {sorted(WAVEFORMS)}")
         n = self.implied_prior_sources
