@@ -213,3 +213,19 @@ def test_bad_waveform_inputs_name_the_field():
         fisher_matrix(js.SourceParams(**BNS), js.network("ET"), ("dl", "chi1"))
     with pytest.raises(ValueError, match=r"does not depend on \['lambda1'\]"):
         fisher_matrix(js.SourceParams(**BNS), js.network("ET", waveform="IMRPhenomD"), ("lambda1",))
+
+
+def test_tidal_time_has_finite_derivatives_at_the_taper():
+    # A BNS at z ~ 4 whose merger frequency (398.80 Hz, ripple's NRTidalv2) lies just below a
+    # frequency node: there ripple's Planck taper has a derivative whose own derivative is
+    # NaN, which the Fisher matrix of t(f) would need; t(f) comes from the untapered phase.
+    ev = js.SourceParams(**{**BNS, "mc": 5.86520129274424, "eta": 0.249867878156573, "dl": 34303.48,
+                            "chi1": 0.01, "chi2": 0.02, "lambda1": 400.0, "lambda2": 400.0})  # fmt: skip
+    source = ap.approximant("IMRPhenomD_NRTidalv2").source
+    f = jnp.array([20.0, 398.80, 398.93226479, 399.5, 450.0])
+
+    def t_of(mc, lam):
+        return source(js.SourceParams(**{**vars(ev), "mc": mc, "lambda1": lam}), f, True).t
+
+    jac = jax.jit(jax.jacfwd(t_of, argnums=(0, 1)))(ev.mc, ev.lambda1)
+    assert all(np.all(np.isfinite(np.asarray(j))) for j in jac)

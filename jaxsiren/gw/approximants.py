@@ -113,17 +113,31 @@ def _with_exact_cut(gen, f_cut, f):
     return jax.tree.map(lambda h: h[2:], out)
 
 
-def _dated(h0_of, ev: SourceParams, f, earth_rotation: bool):
+def _dated(h0_of, ev: SourceParams, f, earth_rotation: bool, timed_of=None):
     """(h0(f) in our convention, t(f) [s]) with $t = t_c + \\Psi'(f)/2\\pi$, $\\Psi = \\arg h_0$,
-    from one forward-mode pass in f (t = t_c without Earth rotation)."""
+    from one forward-mode pass in f (t = t_c without Earth rotation). `timed_of`, if given,
+    is a function of f with the phase of h0 and any amplitude, which the pass uses instead."""
     if not earth_rotation:
         h0 = h0_of(f)
         return h0, observation_time(ev, f, False)
+    if timed_of is not None:
+        _, t = _dated(timed_of, ev, f, earth_rotation)
+        return h0_of(f), t
     h0, dh0 = jax.jvp(h0_of, (f,), (jnp.ones_like(f),))
-    a2 = h0.real**2 + h0.imag**2
-    # Psi' = Im(h0* h0')/|h0|^2; 0 where the amplitude vanishes (past a taper's end).
-    dpsi = jnp.where(a2 > 0.0, jnp.imag(jnp.conj(h0) * dh0) / jnp.where(a2 > 0.0, a2, 1.0), 0.0)
+    # Psi' = Im(h0* h0')/|h0|^2, on h0 scaled by its peak (held fixed: the ratio does not
+    # depend on it). Where |h0| is below AMPLITUDE_FLOOR of the peak (a taper's tail, ~1e-24
+    # of the SNR^2 or less) Psi' is set to 0: there |h0|^2 underflows in the derivatives of
+    # the ratio (0/0 in a Fisher matrix's Jacobian), and t(f) moves nothing measurable.
+    scale = jax.lax.stop_gradient(jnp.max(jnp.abs(h0))) + 1e-300
+    hn, dn = h0 / scale, dh0 / scale
+    a2 = hn.real**2 + hn.imag**2
+    ok = a2 > AMPLITUDE_FLOOR**2
+    dpsi = jnp.where(ok, jnp.imag(jnp.conj(hn) * dn) / jnp.where(ok, a2, 1.0), 0.0)
     return h0, ev.tc + dpsi / (2.0 * jnp.pi)
+
+
+AMPLITUDE_FLOOR = 1e-12
+"""Below this fraction of its peak amplitude, a waveform's t(f) is taken as t_c (`_dated`)."""
 
 
 class Polarisations(NamedTuple):
@@ -144,17 +158,19 @@ def project(ev: SourceParams, det: Detector, f, pol: Polarisations):
     return (f_plus * pol.h_plus + f_cross * pol.h_cross) * phase
 
 
-def _dominant(ripple_h0, f_upper):
+def _dominant(ripple_h0, f_upper, ripple_timed=None):
     """The detector-independent `Polarisations` of a (2,2)-mode ripple model
-    `ripple_h0(ev, f)` (LAL convention), on 1-D frequencies f."""
+    `ripple_h0(ev, f)` (LAL convention), on 1-D frequencies f; `ripple_timed`, if given,
+    a model of the same phase that t(f) is taken from (`_dated`)."""
 
     def source(ev: SourceParams, f, earth_rotation: bool = True) -> Polarisations:
         f_cut = jax.lax.stop_gradient(f_upper(ev))
 
-        def h0_of(freq):  # ours = conj(LAL's), with phi_c applied here
-            return jnp.conj(_with_exact_cut(lambda x: ripple_h0(ev, x), f_cut, freq))
+        def ours(model):  # ours = conj(LAL's), with phi_c applied below
+            return lambda freq: jnp.conj(_with_exact_cut(lambda x: model(ev, x), f_cut, freq))
 
-        h0, t = _dated(h0_of, ev, f, earth_rotation)
+        timed = None if ripple_timed is None else ours(ripple_timed)
+        h0, t = _dated(ours(ripple_h0), ev, f, earth_rotation, timed)
         h0 = h0 * jnp.exp(-2j * ev.phic)
         return Polarisations(0.5 * (1.0 + ev.v**2) * h0, 1j * ev.v * h0, t)
 
@@ -188,20 +204,28 @@ def _phenom_xas(ev, f):
     return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF)
 
 
-def _phenom_d_nrtidalv2(ev, f):
+def _phenom_d_nrtidalv2(ev, f, taper: bool = True):
     tides = spin_or_tide(ev, "lambda1"), spin_or_tide(ev, "lambda2")
     p = [ev.mc, _eta_for_ripple(ev), *_spins(ev), *tides, ev.dl, 0.0, 0.0]
     gen = _ripple(*_NRT)
-    return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF, use_lambda_tildes=False)
+    return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF, use_lambda_tildes=False, no_taper=not taper)
+
+
+def _phenom_d_nrtidalv2_untapered(ev, f):
+    """NRTidalv2 without its Planck taper: the same phase. Its t(f) is taken from this:
+    ripple's taper has a custom derivative whose own derivative is NaN just above the
+    merger frequency (exp overflow inside jnp.where), which the Fisher matrix of t(f)
+    needs; the taper multiplies the amplitude only."""
+    return _phenom_d_nrtidalv2(ev, f, taper=False)
 
 
 def _taylor_f2_upper(ev: SourceParams):
     return f_lso(ev)
 
 
-def _ripple_dominant(name, gen, m_f, reads, tidal, module):
+def _ripple_dominant(name, gen, m_f, reads, tidal, module, timed=None):
     upper = _cut(m_f)
-    source = _dominant(gen, upper)
+    source = _dominant(gen, upper, timed)
     fn = _projected(source)
     return Approximant(name, reads, True, tidal, upper, fn, fn, (module,), source)
 
@@ -215,7 +239,13 @@ WAVEFORMS: dict[str, Approximant] = {
     "IMRPhenomD": _ripple_dominant("IMRPhenomD", _phenom_d, 0.2, _SPINS, False, _D),
     "IMRPhenomXAS": _ripple_dominant("IMRPhenomXAS", _phenom_xas, 0.3, _SPINS, False, _XAS),
     "IMRPhenomD_NRTidalv2": _ripple_dominant(
-        "IMRPhenomD_NRTidalv2", _phenom_d_nrtidalv2, 0.2, _SPINS + ("lambda1", "lambda2"), True, _NRT
+        "IMRPhenomD_NRTidalv2",
+        _phenom_d_nrtidalv2,
+        0.2,
+        _SPINS + ("lambda1", "lambda2"),
+        True,
+        _NRT,
+        _phenom_d_nrtidalv2_untapered,
     ),
 }
 DEFAULT_WAVEFORM = "TaylorF2"
