@@ -244,3 +244,18 @@ def test_counterpart_and_prior_called_on_values_compile_one_program(count_compil
     one = jax.vmap(lambda x: counterpart.peak_flux_per_core_luminosity(jet, inst, 0.5, 2800.0, x))(v)
     np.testing.assert_allclose(np.asarray(flux), np.asarray(one), rtol=1e-13)
     np.testing.assert_array_equal(np.asarray(draws), np.clip(1.0 - np.abs(0.1 * v), 0.0, 1.0))
+
+
+def test_an_imr_network_compiles_once_for_every_batch_size(pool, count_compiles):
+    # One (network, waveform) pair: new batch sizes and new parameter values (spins too)
+    # reuse its chunk program. One interferometer and a small grid keep the compile short.
+    net = js.network(js.et_triangle()[:1], n_freq=41, waveform="IMRPhenomD")
+    base = take(pool, 0, 600)
+    with_spins = js.SourceParams(**{**vars(base), "chi1": np.full(600, 0.1), "chi2": np.full(600, -0.2)})
+    js.snr(with_spins, net)
+    with count_compiles() as n:
+        rho = {m: np.asarray(js.snr(take(with_spins, 0, m), net)) for m in (257, 300, 599)}
+        other = np.asarray(js.snr(js.SourceParams(**{**vars(with_spins), "chi1": np.full(600, 0.3)}), net))
+    assert n[0] == 0
+    np.testing.assert_array_equal(rho[300], rho[599][:300])
+    assert not np.array_equal(other[:599], rho[599])  # the spin moved every SNR, compiling nothing
