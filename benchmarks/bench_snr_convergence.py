@@ -52,7 +52,9 @@ for rule in js.network_module.RULES:
         net = js.network("ET+CE", n_freq=nf, rule=rule)
         rho = js.snr(ev, net, per_detector=True)
         err = jnp.abs(rho / ref - 1.0)
-        batch = js.SourceParams(*(jnp.resize(getattr(ev, k), 1000) for k in js.SOURCE_FIELDS))
+        batch = js.SourceParams(
+            **{k: jnp.resize(getattr(ev, k), 1000) for k in js.SOURCE_FIELDS if getattr(ev, k) is not None}
+        )
         compile_s, run_s, _ = timed(lambda b, net=net: js.snr(b, net), batch)
         emit(
             {

@@ -33,6 +33,8 @@ def check_range(name: str, x, lo: float, hi: float, *, lo_open=False, hi_open=Fa
     if not is_concrete(x):
         return
     a = np.asarray(x)
+    if a.dtype.kind not in "biuf":
+        raise ValueError(f"{name} must be a real number or array of them; got {x!r}")
     bad = ~np.isfinite(a)
     bad |= (a <= lo) if lo_open else (a < lo)
     bad |= (a >= hi) if hi_open else (a > hi)

@@ -69,7 +69,8 @@ def test_a_fresh_process_reads_the_programs_back_and_gets_the_same_numbers(event
         stored = _numbers(events, cosmo, net)
     assert stored == plain and store.stored >= 3 and store.loaded == 0, store.skipped
     z, ev = events
-    arrays = {"z": z.tolist(), **{k: np.asarray(getattr(ev, k)).tolist() for k in ev.__dataclass_fields__}}
+    given = [k for k in ev.__dataclass_fields__ if getattr(ev, k) is not None]  # spins, tides: None
+    arrays = {"z": z.tolist(), **{k: np.asarray(getattr(ev, k)).tolist() for k in given}}
     run = subprocess.run(
         [sys.executable, "-c", LOAD, str(tmp_path), json.dumps(arrays)],
         capture_output=True, text=True, timeout=300,

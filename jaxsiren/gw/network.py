@@ -1,8 +1,10 @@
 r"""A network of interferometers, its frequency grid, whitened strains, SNR (paper Eqs. 13-16).
 
 Inner product $(a|b)_I = 4\,\Re\int_{f_{lo}}^{f_{hi}} a^* b / S_{n,I}\, df$ from
-$f_{lo} = \max(f_{lower}, f_{min,I})$ to $f_{hi} = \min(2 f_{LSO}, f_{max,I})$, with
-$f_{lower} = 1$ Hz and $2 f_{LSO} = 1/(6^{3/2}\pi M)$ (M redshifted total mass).
+$f_{lo} = \max(f_{lower}, f_{min,I})$ to $f_{hi} = \min(f_{upper}, f_{max,I})$, with
+$f_{lower} = 1$ Hz and $f_{upper}$ the network's waveform's last frequency: the paper's
+$2 f_{LSO} = 1/(6^{3/2}\pi M)$ for TaylorF2 (M redshifted total mass), ripple's cut at
+Mf = 0.2 or 0.3 for the IMR models (`jaxsiren.gw.approximants`).
 
 Quadrature (chosen by the convergence study ``benchmarks/bench_snr_convergence.py``):
 
