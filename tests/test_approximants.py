@@ -90,7 +90,7 @@ def test_imr_time_is_the_post_newtonian_one_in_the_inspiral():
     f_cut = ap._cut(0.2)(ev)
 
     def h0_of(x):
-        return jnp.conj(ap._with_exact_cut(lambda y: ap._phenom_d(ev, y), f_cut, x))
+        return jnp.conj(ap._with_exact_cut(lambda y: ap._aligned_spin(ap._D)(ev, y), f_cut, x))
 
     _, t = ap._dated(h0_of, ev, f, True)
     t_pn = _analytic_tf2_time(ev.mc, ev.eta, np.asarray(f))

@@ -14,9 +14,9 @@ paper's and gwbench's ($e^{+i\Phi_{PN}}$); ripple's waveforms are given in LAL's
 * ``"IMRPhenomD_NRTidalv2"`` (Dietrich et al. 2019, PRD 100, 044003): IMRPhenomD with
   tidal phase and amplitude corrections, for binaries with neutron stars.
 
-Higher modes are not here yet: ripple 0.4.1's IMRPhenomXHM compiles one strain program in
-~100 s on 2 CPU cores, too slow for this package's tests; `Approximant.dominant_mode` is
-the contract a higher-mode model will break (`jaxsiren.gw.network.polarisation_snr2`).
+Higher modes are not here yet (ripple 0.4.1's IMRPhenomXHM compiles too slowly for this
+package's tests); `Approximant.dominant_mode` is the contract a higher-mode model will
+break (`jaxsiren.gw.network.polarisation_snr2`).
 
 All three come from ripple (``ripplegw``; Edwards et al. 2023, arXiv:2302.05329), run to
 their own cut-off frequency (Mf = 0.2 for the PhenomD family, 0.3 for PhenomX), and are
@@ -36,7 +36,15 @@ from jaxtyping import Array, Float
 
 from jaxsiren.constants import MSUN_S
 from jaxsiren.gw.detectors import Detector, antenna_pattern, position, source_direction
-from jaxsiren.gw.waveform import SourceParams, f_lso, observation_time, spin_or_tide, strain, strain_envelope
+from jaxsiren.gw.waveform import (
+    SPIN_TIDE_NAMES,
+    SourceParams,
+    f_lso,
+    observation_time,
+    spin_or_tide,
+    strain,
+    strain_envelope,
+)
 
 F_REF = 20.0
 """Reference frequency of ripple's phases [Hz] (our choice). It moves where phi_c and the
@@ -65,7 +73,6 @@ class Approximant:
     dominant_mode: bool
     r"""Only the (2, +-2) modes: $h_+ \propto (1+v^2)/2$, $h_\times \propto i v$ times one
     complex function of f, so |h|^2 is (1+v^2)^2 P + 4 v^2 X (`polarisation_snr2`)."""
-    tidal: bool
     f_upper: Callable[[SourceParams], Array]
     """Its last frequency [Hz] (the inner products' top, before the noise curve's)."""
     strain: Callable
@@ -84,8 +91,8 @@ class Approximant:
 @functools.cache
 def _ripple(module: str, function: str) -> Callable:
     """ripple's `function` of ``ripplegw.waveforms.cbc.<module>``, imported on first use:
-    ripple's package imports all its waveforms and scipy.interpolate (1.2 s), which a
-    TaylorF2 run never needs. `approximant` imports it, outside any trace: ripple builds
+    ripple's package imports all its waveforms and scipy.interpolate, which a TaylorF2 run
+    never needs. `approximant` imports it, outside any trace: ripple builds
     tables with jax.numpy at import, which inside a jit trace would become tracers."""
     return getattr(importlib.import_module(f"ripplegw.waveforms.cbc.{module}"), function)
 
@@ -113,6 +120,10 @@ def _with_exact_cut(gen, f_cut, f):
     return jax.tree.map(lambda h: h[2:], out)
 
 
+AMPLITUDE_FLOOR = 1e-12
+"""Below this fraction of its peak amplitude, a waveform's t(f) is taken as t_c (`_dated`)."""
+
+
 def _dated(h0_of, ev: SourceParams, f, earth_rotation: bool, timed_of=None):
     """(h0(f) in our convention, t(f) [s]) with $t = t_c + \\Psi'(f)/2\\pi$, $\\Psi = \\arg h_0$,
     from one forward-mode pass in f (t = t_c without Earth rotation). `timed_of`, if given,
@@ -134,10 +145,6 @@ def _dated(h0_of, ev: SourceParams, f, earth_rotation: bool, timed_of=None):
     ok = a2 > AMPLITUDE_FLOOR**2
     dpsi = jnp.where(ok, jnp.imag(jnp.conj(hn) * dn) / jnp.where(ok, a2, 1.0), 0.0)
     return h0, ev.tc + dpsi / (2.0 * jnp.pi)
-
-
-AMPLITUDE_FLOOR = 1e-12
-"""Below this fraction of its peak amplitude, a waveform's t(f) is taken as t_c (`_dated`)."""
 
 
 class Polarisations(NamedTuple):
@@ -188,20 +195,23 @@ def _projected(source):
     return strain_of
 
 
+_D = ("IMRPhenomD.IMRPhenomD", "gen_IMRPhenomD")
+_XAS = ("IMRPhenomX.IMRPhenomXAS", "gen_IMRPhenomXAS")
+_NRT = ("IMRPhenom_NRTidal.IMRPhenomD_NRTidalv2", "gen_IMRPhenomD_NRTidalv2")
+
+
 def _spins(ev):
     return spin_or_tide(ev, "chi1"), spin_or_tide(ev, "chi2")
 
 
-def _phenom_d(ev, f):
-    p = [ev.mc, _eta_for_ripple(ev), *_spins(ev), ev.dl, 0.0, 0.0]
-    gen = _ripple(*_D)
-    return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF)
+def _aligned_spin(function: tuple[str, str]):
+    """A ripple BBH model of parameters (M_c, eta, chi1, chi2, d_L, t_c = 0, phi_c = 0)."""
 
+    def h0(ev, f):
+        p = [ev.mc, _eta_for_ripple(ev), *_spins(ev), ev.dl, 0.0, 0.0]
+        return _ripple(*function)(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF)
 
-def _phenom_xas(ev, f):
-    p = [ev.mc, _eta_for_ripple(ev), *_spins(ev), ev.dl, 0.0, 0.0]
-    gen = _ripple(*_XAS)
-    return gen(f, jnp.stack(jnp.broadcast_arrays(*p)), F_REF)
+    return h0
 
 
 def _phenom_d_nrtidalv2(ev, f, taper: bool = True):
@@ -219,33 +229,19 @@ def _phenom_d_nrtidalv2_untapered(ev, f):
     return _phenom_d_nrtidalv2(ev, f, taper=False)
 
 
-def _taylor_f2_upper(ev: SourceParams):
-    return f_lso(ev)
-
-
-def _ripple_dominant(name, gen, m_f, reads, tidal, module, timed=None):
+def _ripple_dominant(name, gen, m_f, reads, module, timed=None):
     upper = _cut(m_f)
     source = _dominant(gen, upper, timed)
     fn = _projected(source)
-    return Approximant(name, reads, True, tidal, upper, fn, fn, (module,), source)
+    return Approximant(name, reads, True, upper, fn, fn, (module,), source)
 
 
-_SPINS = ("chi1", "chi2")
-_D = ("IMRPhenomD.IMRPhenomD", "gen_IMRPhenomD")
-_XAS = ("IMRPhenomX.IMRPhenomXAS", "gen_IMRPhenomXAS")
-_NRT = ("IMRPhenom_NRTidal.IMRPhenomD_NRTidalv2", "gen_IMRPhenomD_NRTidalv2")
 WAVEFORMS: dict[str, Approximant] = {
-    "TaylorF2": Approximant("TaylorF2", (), True, False, _taylor_f2_upper, strain, strain_envelope),
-    "IMRPhenomD": _ripple_dominant("IMRPhenomD", _phenom_d, 0.2, _SPINS, False, _D),
-    "IMRPhenomXAS": _ripple_dominant("IMRPhenomXAS", _phenom_xas, 0.3, _SPINS, False, _XAS),
+    "TaylorF2": Approximant("TaylorF2", (), True, f_lso, strain, strain_envelope),
+    "IMRPhenomD": _ripple_dominant("IMRPhenomD", _aligned_spin(_D), 0.2, SPIN_TIDE_NAMES[:2], _D),
+    "IMRPhenomXAS": _ripple_dominant("IMRPhenomXAS", _aligned_spin(_XAS), 0.3, SPIN_TIDE_NAMES[:2], _XAS),
     "IMRPhenomD_NRTidalv2": _ripple_dominant(
-        "IMRPhenomD_NRTidalv2",
-        _phenom_d_nrtidalv2,
-        0.2,
-        _SPINS + ("lambda1", "lambda2"),
-        True,
-        _NRT,
-        _phenom_d_nrtidalv2_untapered,
+        "IMRPhenomD_NRTidalv2", _phenom_d_nrtidalv2, 0.2, SPIN_TIDE_NAMES, _NRT, _phenom_d_nrtidalv2_untapered
     ),
 }
 DEFAULT_WAVEFORM = "TaylorF2"
@@ -271,6 +267,8 @@ def waveform_strain(
     return _waveform_strain(ev, det, f, name, earth_rotation)
 
 
+# Plain jax.jit, as `strain` called on values compiles (`jit_when_concrete`): TaylorF2 by
+# name is then `strain` bit for bit.
 @functools.partial(jax.jit, static_argnames=("name", "earth_rotation"))
 def _waveform_strain(ev, det, f, name, earth_rotation):
     return WAVEFORMS[name].strain(ev, det, f, earth_rotation)

@@ -22,7 +22,7 @@ from jaxsiren.gw.duty_cycle import cycled, draw_on, on_bits
 from jaxsiren.gw.fisher import PAPER_PARAMETERS, fisher_matrix, marginal_fisher, waveform_parameters
 from jaxsiren.gw.localisation import SKY, sky_area
 from jaxsiren.gw.network import DEFAULT_CHUNK, Network, snr
-from jaxsiren.gw.waveform import SourceParams
+from jaxsiren.gw.waveform import SPIN_TIDE_NAMES, SourceParams
 from jaxsiren.sirens.conditioned_prior import RedshiftBinnedPrior
 from jaxsiren.sirens.counterpart import Instrument, Jet, detection_probability
 from jaxsiren.sirens.distance_errors import distance_error
@@ -71,7 +71,7 @@ OPTIONAL_COLUMNS = ("sigma_pv_Mpc", "sigma_redshift_Mpc", "detectors_on")
 SKY_COLUMN = "omega90_deg2"
 """The sky-area column, present only in catalogs simulated with ``sky_areas=True``."""
 SKY_CL = 0.9
-SPIN_TIDE_COLUMNS = ("chi1", "chi2", "lambda1", "lambda2")
+SPIN_TIDE_COLUMNS = SPIN_TIDE_NAMES
 """Aligned spins and tidal deformabilities (dimensionless), present only in catalogs whose
 population draws them (`Population.spin_max`, `lambda_14`)."""
 FORMAT = "jaxsiren-catalog-1"
